@@ -1,0 +1,112 @@
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from torchrl_novelty.detectors import AutoEncoder
+
+
+def _linears(module: nn.Module) -> list[nn.Linear]:
+    return [m for m in module.modules() if isinstance(m, nn.Linear)]
+
+
+def test_layer_sizes_follow_the_paper():
+    ae = AutoEncoder(8)
+    sizes = [(lin.in_features, lin.out_features) for lin in _linears(ae)]
+    assert sizes == [
+        (8, 128), (128, 64), (64, 32), (32, 16), (16, 4),
+        (4, 16), (16, 32), (32, 64), (64, 128), (128, 8),
+    ]
+
+
+@pytest.mark.parametrize("n_features, latent", [(1, 1), (2, 1), (3, 1), (6, 3), (8, 4)])
+def test_latent_size_defaults_to_half_the_features(n_features, latent):
+    assert AutoEncoder(n_features).latent_size == latent
+
+
+def test_elu_on_hidden_layers_only_latent_and_output_are_linear():
+    ae = AutoEncoder(4, hidden=(8,))
+    assert [type(m) for m in ae.encoder] == [nn.Linear, nn.ELU, nn.Linear]
+    assert [type(m) for m in ae.decoder] == [nn.Linear, nn.ELU, nn.Linear]
+
+
+def test_orthogonal_init_with_gain_sqrt2_and_zero_bias():
+    torch.manual_seed(0)
+    for lin in _linears(AutoEncoder(6)):
+        w = lin.weight
+        gram = w @ w.T if w.shape[0] <= w.shape[1] else w.T @ w
+        torch.testing.assert_close(gram, 2.0 * torch.eye(gram.shape[0]), atol=1e-4, rtol=0)
+        assert torch.count_nonzero(lin.bias) == 0
+
+
+def test_novelty_is_the_sum_of_squared_errors_for_known_weights():
+    ae = AutoEncoder(2, latent_size=1, hidden=())
+    with torch.no_grad():
+        ae.encoder[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+        ae.decoder[0].weight.copy_(torch.tensor([[1.0], [0.0]]))
+    obs = torch.tensor([[3.0, 4.0], [1.0, -2.0]])
+    # reconstruction keeps x and zeroes y: err = y^2, loss = mean over all entries.
+    torch.testing.assert_close(ae(obs), torch.tensor([[3.0, 0.0], [1.0, 0.0]]))
+    torch.testing.assert_close(ae.novelty(obs), torch.tensor([[16.0], [4.0]]))
+    torch.testing.assert_close(ae.loss(obs), torch.tensor(20.0 / 4))
+
+
+def test_novelty_sums_over_features_rather_than_averaging():
+    torch.manual_seed(0)
+    ae = AutoEncoder(5)
+    obs = torch.randn(7, 5)
+    expected = (obs - ae(obs)).pow(2).sum(-1, keepdim=True)
+    torch.testing.assert_close(ae.novelty(obs), expected)
+    assert not torch.allclose(ae.novelty(obs), expected / 5)
+
+
+def test_any_leading_batch_shape_works():
+    torch.manual_seed(0)
+    ae = AutoEncoder(3)
+    obs = torch.randn(2, 3, 5, 3)
+    assert ae.novelty(obs).shape == (2, 3, 5, 1)
+    assert ae.encode(obs).shape == (2, 3, 5, 1)
+    assert ae.novelty(obs[0, 0, 0]).shape == (1,)
+
+
+def test_training_lowers_the_novelty_of_seen_states():
+    torch.manual_seed(0)
+    ae = AutoEncoder(4)
+    # seen states lie on a line (a 2-unit latent code can hold them); unseen ones lie off it.
+    t = torch.rand(64, 1) * 2 - 1
+    seen = t * torch.tensor([1.0, 2.0, -1.0, 0.5])
+    unseen = seen + torch.tensor([2.0, -1.0, 0.0, 2.0])
+    before = ae.novelty(seen).mean().item()
+    optim = torch.optim.Adam(ae.parameters(), lr=3e-3)
+    for _ in range(300):
+        optim.zero_grad()
+        ae.loss(seen).backward()
+        optim.step()
+    assert ae.novelty(seen).mean().item() < 0.1 * before
+    assert ae.novelty(unseen).mean().item() > 10 * ae.novelty(seen).mean().item()
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, "4"])
+def test_bad_n_features_names_the_parameter(bad):
+    with pytest.raises(ValueError, match=f"n_features must be an integer >= 1; got {bad!r}"):
+        AutoEncoder(bad)
+
+
+def test_bad_latent_size_is_rejected():
+    with pytest.raises(ValueError, match="latent_size"):
+        AutoEncoder(4, latent_size=0)
+
+
+def test_wrong_feature_count_names_the_expected_size():
+    with pytest.raises(ValueError, match=r"expects observations with 4 features.*\(3, 5\)"):
+        AutoEncoder(4).novelty(torch.zeros(3, 5))
+
+
+def test_state_dict_round_trips():
+    torch.manual_seed(0)
+    a, b = AutoEncoder(4), AutoEncoder(4)
+    b.load_state_dict(a.state_dict())
+    obs = torch.randn(3, 4)
+    torch.testing.assert_close(a.novelty(obs), b.novelty(obs))
+    assert math.isfinite(a.loss(obs).item())

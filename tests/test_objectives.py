@@ -1,0 +1,282 @@
+"""Loss targets on a 2-state, 2-action toy problem, computed by hand.
+
+States are one-hot observations; Q-values come from lookup tables, so every target below
+is arithmetic on the tables' entries.
+
+Batch (two transitions):
+    row 0: s0 --a=1--> s1, reward 1.0, intrinsic 0.5, not terminated
+    row 1: s1 --a=0--> s0, reward -1.0, intrinsic 2.0, terminated
+"""
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Categorical
+from torchrl.objectives import SoftUpdate
+
+from torchrl_novelty.detectors import AutoEncoder
+from torchrl_novelty.modules import HEAD_KEYS, DuelingQNetwork, DuelingQValueActor
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+
+Q_EXT = [[1.0, 2.0], [3.0, 0.0]]  # Q(s0, .), Q(s1, .)
+Q_INT = [[0.0, 6.0], [0.0, 4.0]]
+
+
+class TableQ(nn.Module):
+    def __init__(self, *tables):
+        super().__init__()
+        self.tables = nn.ParameterList(nn.Parameter(torch.tensor(t)) for t in tables)
+
+    def forward(self, obs):
+        values = [obs @ table for table in self.tables]
+        return values[0] if len(values) == 1 else tuple(values)
+
+
+def _table_network(*tables) -> TensorDictModule:
+    out_keys = ["action_value"] if len(tables) == 1 else list(HEAD_KEYS)
+    return TensorDictModule(TableQ(*tables), in_keys=["observation"], out_keys=out_keys)
+
+
+def _batch(terminated=(False, True), truncated=(False, False)) -> TensorDict:
+    eye = torch.eye(2)
+    return TensorDict(
+        {
+            "observation": eye[[0, 1]],
+            "action": torch.tensor([1, 0]),
+            ("next", "observation"): eye[[1, 0]],
+            ("next", "reward"): torch.tensor([[1.0], [-1.0]]),
+            ("next", "intrinsic_reward"): torch.tensor([[0.5], [2.0]]),
+            ("next", "terminated"): torch.tensor(terminated).unsqueeze(-1),
+            ("next", "truncated"): torch.tensor(truncated).unsqueeze(-1),
+            ("next", "done"): torch.tensor(terminated).unsqueeze(-1) | torch.tensor(truncated).unsqueeze(-1),
+        },
+        batch_size=[2],
+    )
+
+
+def _loss(mode, *tables, **kwargs) -> DualRewardDQNLoss:
+    kwargs = {"loss_function": "l2", "gamma": 0.9, "gamma_intrinsic": 0.5, "action_space": "categorical", **kwargs}
+    return DualRewardDQNLoss(_table_network(*tables), mode, **kwargs)
+
+
+def _check(loss_fn, batch, predictions, targets, key="loss"):
+    out = loss_fn(batch)
+    pred, target = torch.tensor(predictions), torch.tensor(targets)
+    torch.testing.assert_close(out[key], ((pred - target) ** 2).mean())
+    return out
+
+
+# --- Targets by hand ------------------------------------------------------------------------
+
+
+def test_extrinsic_target_bootstraps_unless_terminated():
+    batch = _batch()
+    # row 0: a* = argmax Q(s1) = 0 -> y = 1 + 0.9 * 3 = 3.7; row 1 terminated -> y = -1
+    _check(_loss("extrinsic", Q_EXT), batch, [2.0, 3.0], [3.7, -1.0])
+    torch.testing.assert_close(batch["td_error"], torch.tensor([[1.7], [4.0]]))
+
+
+def test_truncated_transition_bootstraps():
+    batch = _batch(terminated=(False, False), truncated=(False, True))
+    # row 1: a* = argmax Q(s0) = 1 -> y = -1 + 0.9 * 2 = 0.8
+    _check(_loss("extrinsic", Q_EXT), batch, [2.0, 3.0], [3.7, 0.8])
+
+
+def test_intrinsic_mode_learns_only_the_intrinsic_reward_with_its_own_gamma():
+    # y0 = 0.5 + 0.5 * 3, y1 = 2.0 (terminated)
+    out = _check(_loss("intrinsic", Q_EXT), _batch(), [2.0, 3.0], [2.0, 2.0])
+    assert "loss_extrinsic" not in out.keys()
+    torch.testing.assert_close(out["loss_intrinsic"], out["loss"].detach())
+
+
+def test_sum_mode_adds_beta_times_the_intrinsic_reward():
+    # eq. 4 with beta 2: r0 = 1 + 2 * 0.5 = 2 -> y0 = 2 + 0.9 * 3; r1 = -1 + 2 * 2 = 3
+    _check(_loss("sum", Q_EXT, beta=2.0), _batch(), [2.0, 3.0], [4.7, 3.0])
+
+
+def test_double_dqn_picks_the_next_action_with_the_online_network():
+    loss_fn = _loss("extrinsic", Q_EXT, double_dqn=True)
+    with torch.no_grad():  # the online net now prefers action 1 in s1; the target net is unchanged
+        loss_fn.value_network_params.flatten_keys()["module.tables.0"].copy_(
+            torch.tensor([[0.0, 0.0], [0.0, 5.0]])
+        )
+    # row 0: a* = 1 (online), valued by the target: Q_target(s1, 1) = 0 -> y = 1
+    _check(loss_fn, _batch(), [0.0, 0.0], [1.0, -1.0])
+
+
+def test_without_double_dqn_the_target_network_picks_the_action():
+    loss_fn = _loss("extrinsic", Q_EXT)
+    with torch.no_grad():
+        loss_fn.value_network_params.flatten_keys()["module.tables.0"].copy_(
+            torch.tensor([[0.0, 0.0], [0.0, 5.0]])
+        )
+    _check(loss_fn, _batch(), [0.0, 0.0], [3.7, -1.0])
+
+
+def test_dual_next_action_comes_from_the_combined_q():
+    # beta 1: Q_ext + Q_int at s1 = (3, 4) -> a* = 1: y_ext0 = 1 + 0.9 * 0, y_int0 = 0.5 + 0.5 * 4
+    loss_fn = _loss("dual", Q_EXT, Q_INT, beta=1.0)
+    batch = _batch()
+    out = _check(loss_fn, batch, [2.0, 3.0], [1.0, -1.0], key="loss_extrinsic")
+    _check(loss_fn, batch, [6.0, 0.0], [2.5, 2.0], key="loss_intrinsic")
+    torch.testing.assert_close(out["loss"].detach(), out["loss_extrinsic"] + out["loss_intrinsic"])
+    torch.testing.assert_close(batch["td_error"], torch.tensor([[1.0 + 3.5], [4.0 + 2.0]]))
+    # beta 0.1: (3, 0.4) -> a* = 0: y_ext0 = 1 + 0.9 * 3, y_int0 = 0.5 + 0.5 * 0
+    loss_fn = _loss("dual", Q_EXT, Q_INT, beta=0.1)
+    _check(loss_fn, _batch(), [2.0, 3.0], [3.7, -1.0], key="loss_extrinsic")
+    _check(loss_fn, _batch(), [6.0, 0.0], [0.5, 2.0], key="loss_intrinsic")
+
+
+def test_non_episodic_intrinsic_head_bootstraps_through_termination():
+    # row 1 is terminated: the extrinsic target stops, the intrinsic one goes on from s0:
+    # Q_ext + Q_int at s0 = (1, 8) -> a* = 1 -> y_int1 = 2 + 0.5 * 6 = 5
+    loss_fn = _loss("dual", Q_EXT, Q_INT, intrinsic_episodic=False)
+    _check(loss_fn, _batch(), [2.0, 3.0], [1.0, -1.0], key="loss_extrinsic")
+    _check(loss_fn, _batch(), [6.0, 0.0], [2.5, 5.0], key="loss_intrinsic")
+
+
+@pytest.mark.parametrize("loss_function", ["smooth_l1", "logcosh"])
+def test_loss_functions_on_the_same_errors(loss_function):
+    errors = torch.tensor([3.7 - 2.0, -1.0 - 3.0])
+    expected = {
+        "smooth_l1": torch.nn.functional.smooth_l1_loss(errors, torch.zeros(2)),
+        "logcosh": torch.log(torch.cosh(errors)).mean(),
+    }[loss_function]
+    out = _loss("extrinsic", Q_EXT, loss_function=loss_function)(_batch())
+    torch.testing.assert_close(out["loss"], expected)
+
+
+def test_logcosh_does_not_overflow_on_large_errors():
+    loss_fn = _loss("extrinsic", [[1e4, 0.0], [0.0, 0.0]], loss_function="logcosh")
+    batch = _batch()
+    batch["action"] = torch.tensor([0, 0])
+    out = loss_fn(batch)
+    expected = ((1e4 - (1.0 + 0.9 * 0.0)) - math.log(2.0) + torch.log(torch.cosh(torch.tensor(1.0)))) / 2
+    torch.testing.assert_close(out["loss"], torch.tensor(expected, dtype=torch.float32))
+
+
+# --- The target network ---------------------------------------------------------------------
+
+
+def test_target_network_starts_as_a_copy_and_soft_updates():
+    loss_fn = _loss("extrinsic", Q_EXT)
+    online = loss_fn.value_network_params.flatten_keys()["module.tables.0"]
+    target = loss_fn.target_value_network_params.flatten_keys()["module.tables.0"]
+    torch.testing.assert_close(target, online.data)
+    assert target.data_ptr() != online.data_ptr()
+    updater = SoftUpdate(loss_fn, tau=0.01)
+    with torch.no_grad():
+        online.add_(1.0)
+    updater.step()
+    torch.testing.assert_close(target, torch.tensor(Q_EXT) + 0.01)
+
+
+def test_gradients_reach_the_online_network_only():
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
+    loss_fn = DualRewardDQNLoss(actor, "extrinsic")
+    loss_fn(_batch())["loss"].backward()
+    assert all(p.grad is not None for p in actor.parameters())
+    assert all(p.grad is None for p in loss_fn.target_value_network_params.values(True, True))
+
+
+def test_one_hot_actions_give_the_same_loss_as_indices():
+    categorical = _loss("extrinsic", Q_EXT)(_batch())["loss"]
+    one_hot = _loss("extrinsic", Q_EXT, action_space="one-hot")
+    batch = _batch()
+    batch["action"] = torch.nn.functional.one_hot(batch["action"], 2)
+    torch.testing.assert_close(one_hot(batch)["loss"], categorical)
+
+
+def test_set_keys_remaps_the_reward():
+    loss_fn = _loss("extrinsic", Q_EXT)
+    loss_fn.set_keys(reward="my_reward")
+    batch = _batch()
+    batch["next", "my_reward"] = batch["next", "reward"]
+    del batch["next", "reward"]
+    _check(loss_fn, batch, [2.0, 3.0], [3.7, -1.0])
+
+
+def test_dual_mode_trains_a_dueling_actor_end_to_end():
+    torch.manual_seed(0)
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(16,), num_heads=2), Categorical(2))
+    loss_fn = DualRewardDQNLoss(actor, "dual")
+    optim = torch.optim.Adam(loss_fn.parameters(), lr=1e-2)
+    first = loss_fn(_batch())["loss"].item()
+    for _ in range(100):
+        optim.zero_grad()
+        loss_fn(_batch())["loss"].backward()
+        optim.step()
+    assert loss_fn(_batch())["loss"].item() < 0.5 * first
+
+
+# --- Bad input ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"mode": "dule"}, "mode must be one of extrinsic, intrinsic, sum, dual; got 'dule'"),
+    ({"loss_function": "huber"}, "loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
+    ({"beta": -0.5}, "beta must be >= 0; got -0.5"),
+    ({"gamma": 0.0}, r"gamma must be in \(0, 1\]; got 0.0"),
+    ({"gamma": 1.5}, r"gamma must be in \(0, 1\]; got 1.5"),
+    ({"gamma_intrinsic": -0.1}, r"gamma_intrinsic must be in \(0, 1\]; got -0.1"),
+    ({"action_space": "binary"}, "action_space must be 'categorical' or 'one-hot'"),
+])
+def test_bad_arguments_name_the_parameter_and_the_choices(kwargs, match):
+    kwargs = {"mode": "extrinsic", **kwargs}
+    mode = kwargs.pop("mode")
+    kwargs.setdefault("action_space", "categorical")
+    with pytest.raises(ValueError, match=match):
+        DualRewardDQNLoss(_table_network(Q_EXT), mode, **kwargs)
+
+
+def test_dual_mode_needs_a_two_head_network():
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2), Categorical(2))
+    with pytest.raises(ValueError, match="mode 'dual' needs a two-head Q-network"):
+        DualRewardDQNLoss(actor, "dual")
+
+
+def test_missing_intrinsic_reward_names_the_key():
+    batch = _batch()
+    del batch["next", "intrinsic_reward"]
+    with pytest.raises(KeyError, match="missing keys.*intrinsic_reward"):
+        _loss("intrinsic", Q_EXT)(batch)
+
+
+# --- NoveltyLoss ----------------------------------------------------------------------------
+
+
+def test_novelty_loss_is_the_detectors_mse_on_the_current_observation():
+    torch.manual_seed(0)
+    ae = AutoEncoder(4)
+    batch = TensorDict(
+        {"observation": torch.randn(8, 4), ("next", "observation"): torch.randn(8, 4)}, batch_size=[8]
+    )
+    out = NoveltyLoss(ae)(batch)
+    torch.testing.assert_close(out["loss_novelty"], ((batch["observation"] - ae(batch["observation"])) ** 2).mean())
+
+
+def test_novelty_loss_trains_the_shared_detector():
+    torch.manual_seed(0)
+    ae = AutoEncoder(4)
+    loss_fn = NoveltyLoss(ae)
+    assert {id(p) for p in loss_fn.parameters()} == {id(p) for p in ae.parameters()}
+    loss_fn(TensorDict(observation=torch.randn(8, 4), batch_size=[8]))["loss_novelty"].backward()
+    assert all(p.grad is not None for p in ae.parameters())
+
+
+def test_novelty_loss_keys_are_remappable():
+    loss_fn = NoveltyLoss(AutoEncoder(4))
+    loss_fn.set_keys(observation=("agent", "obs"))
+    td = TensorDict({("agent", "obs"): torch.randn(3, 4)}, batch_size=[3])
+    assert loss_fn(td)["loss_novelty"].ndim == 0
+    with pytest.raises(KeyError, match="not found"):
+        loss_fn(TensorDict(observation=torch.randn(3, 4), batch_size=[3]))
+
+
+def test_novelty_loss_rejects_a_module_without_loss():
+    with pytest.raises(TypeError, match="loss"):
+        NoveltyLoss(nn.Linear(2, 2))

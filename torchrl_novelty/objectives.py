@@ -1,0 +1,346 @@
+"""Losses: the dual-reward DQN loss and the novelty detector's training loss."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModule
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import distance_loss
+
+from torchrl_novelty.detectors import NoveltyDetector
+from torchrl_novelty.modules import HEAD_KEYS
+
+__all__ = ["DualRewardDQNLoss", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
+
+#: Which rewards the Q-network learns from (see :class:`DualRewardDQNLoss`).
+REWARD_MODES = ("extrinsic", "intrinsic", "sum", "dual")
+#: Distances between the predicted and the target Q-value.
+LOSS_FUNCTIONS = ("l2", "smooth_l1", "logcosh")
+
+
+def _check_gamma(name: str, value: float) -> float:
+    if not 0.0 < value <= 1.0:
+        raise ValueError(f"{name} must be in (0, 1]; got {value!r}")
+    return float(value)
+
+
+def _log_cosh(diff: torch.Tensor) -> torch.Tensor:
+    # log(cosh(x)) = |x| + log1p(exp(-2|x|)) - log 2, which does not overflow.
+    abs_diff = diff.abs()
+    return abs_diff + torch.nn.functional.softplus(-2.0 * abs_diff) - math.log(2.0)
+
+
+class DualRewardDQNLoss(LossModule):
+    """DQN loss on the extrinsic reward, the intrinsic reward, their sum, or both heads.
+
+    The reward modes follow Kubovčik et al., "Signal Novelty Detection as an
+    Intrinsic Reward for Robotics" (Sensors 2023):
+
+    - ``"extrinsic"``: standard DQN on ``("next", "reward")``, the baseline;
+    - ``"intrinsic"``: DQN on ``("next", "intrinsic_reward")`` only, the paper's experiments;
+    - ``"sum"`` (eq. 4): one head on ``reward + beta * intrinsic_reward``;
+    - ``"dual"`` (eq. 5): a two-head network (:data:`~torchrl_novelty.modules.HEAD_KEYS`).
+      The next action is ``a* = argmax_a (Q_ext + beta * Q_int)(s', a)``; each head
+      bootstraps on its own reward with its own discount. With
+      ``intrinsic_episodic=False`` the intrinsic head bootstraps through
+      termination (non-episodic, as in RND).
+
+    The target is one-step: ``y = r + gamma * (1 - terminated) * Q_target(s', a*)``.
+    Only ``terminated`` stops bootstrapping; a ``truncated`` transition bootstraps.
+    ``a*`` is the target network's argmax, or the online network's with
+    ``double_dqn=True``. The target network starts as a copy of the online one and
+    follows it through :class:`~torchrl.objectives.SoftUpdate` (or ``HardUpdate``).
+
+    Args:
+        value_network: a :class:`~torchrl_novelty.modules.DuelingQValueActor` (or any
+            TensorDictModule writing ``action_value``, and both heads in ``dual`` mode).
+        mode: one of :data:`REWARD_MODES`.
+
+    Keyword Args:
+        gamma: discount of the extrinsic (or only) head, in ``(0, 1]``.
+        gamma_intrinsic: discount of the intrinsic head (``intrinsic`` and ``dual`` modes).
+        beta: weight of the intrinsic reward (``sum``) or head (``dual``), ``>= 0``.
+        double_dqn: pick ``a*`` with the online network.
+        loss_function: one of :data:`LOSS_FUNCTIONS` (the authors' code used ``"logcosh"``).
+        intrinsic_episodic: whether termination stops the intrinsic bootstrap (``dual``).
+        action_space: ``"categorical"`` or ``"one-hot"``; read from ``value_network``
+            when it has an ``action_space`` attribute.
+
+    Returns (from ``forward``):
+        a TensorDict with the differentiable ``loss`` and, where they apply, the
+        detached components ``loss_extrinsic`` / ``loss_intrinsic`` (for logging;
+        do not add them to ``loss``). It writes ``td_error`` (``|y - Q|``, summed
+        over heads) into the input for prioritized replay.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Categorical
+        >>> from torchrl.objectives import SoftUpdate
+        >>> from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
+        >>> from torchrl_novelty.objectives import DualRewardDQNLoss
+        >>> actor = DuelingQValueActor(DuelingQNetwork(4, 2, num_heads=2), Categorical(2))
+        >>> loss_fn = DualRewardDQNLoss(actor, "dual", gamma_intrinsic=0.9)
+        >>> target_updater = SoftUpdate(loss_fn, tau=0.01)
+        >>> batch = TensorDict({
+        ...     "observation": torch.randn(8, 4),
+        ...     "action": torch.randint(2, (8,)),
+        ...     ("next", "observation"): torch.randn(8, 4),
+        ...     ("next", "reward"): torch.randn(8, 1),
+        ...     ("next", "intrinsic_reward"): torch.rand(8, 1),
+        ...     ("next", "terminated"): torch.zeros(8, 1, dtype=torch.bool),
+        ... }, batch_size=[8])
+        >>> out = loss_fn(batch)
+        >>> sorted(out.keys())
+        ['loss', 'loss_extrinsic', 'loss_intrinsic']
+        >>> out["loss"].backward()
+        >>> target_updater.step()
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys the loss reads and writes; remap them with ``set_keys``.
+
+        Attributes:
+            action: the action taken. Default ``"action"``.
+            action_value: the Q-values of a one-head network. Default ``"action_value"``.
+            action_value_extrinsic: the extrinsic head (``dual``). Default ``"action_value_extrinsic"``.
+            action_value_intrinsic: the intrinsic head (``dual``). Default ``"action_value_intrinsic"``.
+            reward: the extrinsic reward, under ``"next"``. Default ``"reward"``.
+            intrinsic_reward: the intrinsic reward, under ``"next"``. Default ``"intrinsic_reward"``.
+            terminated: stops bootstrapping, under ``"next"``. Default ``"terminated"``.
+            priority: where ``td_error`` is written. Default ``"td_error"``.
+        """
+
+        action: NestedKey = "action"
+        action_value: NestedKey = "action_value"
+        action_value_extrinsic: NestedKey = HEAD_KEYS[0]
+        action_value_intrinsic: NestedKey = HEAD_KEYS[1]
+        reward: NestedKey = "reward"
+        intrinsic_reward: NestedKey = "intrinsic_reward"
+        terminated: NestedKey = "terminated"
+        priority: NestedKey = "td_error"
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+    out_keys = ["loss", "loss_extrinsic", "loss_intrinsic"]
+
+    value_network: TensorDictModule
+    value_network_params: TensorDictParams
+    target_value_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        value_network: TensorDictModule,
+        mode: str,
+        *,
+        gamma: float = 0.99,
+        gamma_intrinsic: float = 0.99,
+        beta: float = 1.0,
+        double_dqn: bool = False,
+        loss_function: str = "smooth_l1",
+        intrinsic_episodic: bool = True,
+        action_space: str | None = None,
+    ) -> None:
+        if mode not in REWARD_MODES:
+            raise ValueError(f"mode must be one of {', '.join(REWARD_MODES)}; got {mode!r}")
+        if loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(
+                f"loss_function must be one of {', '.join(LOSS_FUNCTIONS)}; got {loss_function!r}"
+            )
+        if not beta >= 0:
+            raise ValueError(f"beta must be >= 0; got {beta!r}")
+        action_space = action_space or getattr(value_network, "action_space", None)
+        if action_space not in ("categorical", "one-hot"):
+            raise ValueError(
+                "action_space must be 'categorical' or 'one-hot' (or read from the value "
+                f"network's action_space attribute); got {action_space!r}"
+            )
+        num_heads = getattr(value_network, "num_heads", None)
+        if mode == "dual" and num_heads not in (None, 2):
+            raise ValueError(
+                f"mode 'dual' needs a two-head Q-network (num_heads=2); got num_heads={num_heads}"
+            )
+        if mode != "dual" and num_heads not in (None, 1):
+            raise ValueError(
+                f"mode {mode!r} needs a one-head Q-network (num_heads=1); got num_heads={num_heads}"
+            )
+        super().__init__()
+        self.mode = mode
+        self.gamma = _check_gamma("gamma", gamma)
+        self.gamma_intrinsic = _check_gamma("gamma_intrinsic", gamma_intrinsic)
+        self.beta = float(beta)
+        self.double_dqn = bool(double_dqn)
+        self.loss_function = loss_function
+        self.intrinsic_episodic = bool(intrinsic_episodic)
+        self.action_space = action_space
+        self.convert_to_functional(value_network, "value_network", create_target_params=True)
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        keys = self.tensor_keys
+        obs_keys = list(self.value_network.in_keys)
+        rewards = {
+            "extrinsic": [keys.reward],
+            "intrinsic": [keys.intrinsic_reward],
+        }.get(self.mode, [keys.reward, keys.intrinsic_reward])
+        return [
+            keys.action,
+            *obs_keys,
+            *[("next", k) for k in obs_keys],
+            *[("next", k) for k in rewards],
+            ("next", keys.terminated),
+        ]
+
+    def _q_heads(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
+        keys = self.tensor_keys
+        if self.mode == "dual":
+            return [tensordict.get(keys.action_value_extrinsic), tensordict.get(keys.action_value_intrinsic)]
+        return [tensordict.get(keys.action_value)]
+
+    def _combined(self, heads: list[torch.Tensor]) -> torch.Tensor:
+        return heads[0] if len(heads) == 1 else heads[0] + self.beta * heads[1]
+
+    def _take(self, q: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        if self.action_space == "one-hot":
+            return (q * action.to(q.dtype)).sum(-1, keepdim=True)
+        if action.ndim == q.ndim:
+            return q.gather(-1, action.long())
+        return q.gather(-1, action.long().unsqueeze(-1))
+
+    def _run(self, params, tensordict: TensorDictBase) -> list[torch.Tensor]:
+        tensordict = tensordict.select(*self.value_network.in_keys, strict=False).copy()
+        with params.to_module(self.value_network):
+            self.value_network(tensordict)
+        return self._q_heads(tensordict)
+
+    def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor):
+        keys = self.tensor_keys
+        not_terminated = (~terminated).to(torch.get_default_dtype())
+        if self.mode == "extrinsic":
+            return [(next_td.get(keys.reward), self.gamma * not_terminated)]
+        if self.mode == "intrinsic":
+            return [(next_td.get(keys.intrinsic_reward), self.gamma_intrinsic * not_terminated)]
+        reward, intrinsic = next_td.get(keys.reward), next_td.get(keys.intrinsic_reward)
+        if self.mode == "sum":
+            return [(reward + self.beta * intrinsic, self.gamma * not_terminated)]
+        intrinsic_continues = not_terminated if self.intrinsic_episodic else torch.ones_like(not_terminated)
+        return [
+            (reward, self.gamma * not_terminated),
+            (intrinsic, self.gamma_intrinsic * intrinsic_continues),
+        ]
+
+    def _missing(self, tensordict: TensorDictBase) -> list[NestedKey]:
+        present = {unravel_key(key) for key in tensordict.keys(True, True)}
+        return [key for key in self.in_keys if unravel_key(key) not in present]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Computes the loss on a batch of transitions sampled from a replay buffer."""
+        missing = self._missing(tensordict)
+        if missing:
+            raise KeyError(f"DualRewardDQNLoss (mode {self.mode!r}) is missing keys {missing}")
+        keys = self.tensor_keys
+        next_td = tensordict.get("next")
+        q_taken = [
+            self._take(q, tensordict.get(keys.action))
+            for q in self._run(self.value_network_params, tensordict)
+        ]
+        with torch.no_grad():
+            target_heads = self._run(self.target_value_network_params, next_td)
+            selector = self._run(self.value_network_params, next_td) if self.double_dqn else target_heads
+            next_action = self._combined(selector).argmax(dim=-1, keepdim=True)
+            terminated = next_td.get(keys.terminated)
+            targets = [
+                reward + discount * q.gather(-1, next_action)
+                for (reward, discount), q in zip(
+                    self._rewards_and_gammas(next_td, terminated), target_heads
+                )
+            ]
+        losses = [self._distance(q, y) for q, y in zip(q_taken, targets)]
+        with torch.no_grad():
+            td_error = sum((q - y).abs() for q, y in zip(q_taken, targets))
+        tensordict.set(keys.priority, td_error)
+        out = TensorDict(loss=sum(losses))
+        if self.mode in ("extrinsic", "sum", "dual"):
+            out.set("loss_extrinsic", losses[0].detach())
+        if self.mode in ("intrinsic", "dual"):
+            out.set("loss_intrinsic", losses[-1].detach())
+        return out
+
+    def _distance(self, prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        if self.loss_function == "logcosh":
+            return _log_cosh(prediction - target).mean()
+        return distance_loss(prediction, target, self.loss_function).mean()
+
+
+class NoveltyLoss(LossModule):
+    """Trains a novelty detector on the observations ``s_t`` of a sampled batch.
+
+    The loss is the detector's own (the autoencoder's mean squared
+    reconstruction error, eq. 1 of Kubovčik et al., Sensors 2023).
+
+    Args:
+        detector: a :class:`~torchrl_novelty.detectors.NoveltyDetector`; the loss
+            trains the very module the :class:`~torchrl_novelty.transforms.NoveltyReward`
+            holds (no copy).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl_novelty.detectors import AutoEncoder
+        >>> from torchrl_novelty.objectives import NoveltyLoss
+        >>> loss_fn = NoveltyLoss(AutoEncoder(4))
+        >>> out = loss_fn(TensorDict(observation=torch.randn(16, 4), batch_size=[16]))
+        >>> out["loss_novelty"].shape
+        torch.Size([])
+        >>> loss_fn.set_keys(observation="state")
+        >>> loss_fn.in_keys
+        ['state']
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys the loss reads; remap them with ``set_keys``.
+
+        Attributes:
+            observation: the observation the detector learns. Default ``"observation"``.
+        """
+
+        observation: NestedKey = "observation"
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+    out_keys = ["loss_novelty"]
+
+    def __init__(self, detector: NoveltyDetector) -> None:
+        if not callable(getattr(detector, "loss", None)):
+            raise TypeError(
+                f"detector must have a loss(obs) method (see torchrl_novelty.detectors); got {type(detector).__name__}"
+            )
+        super().__init__()
+        self.detector = detector
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        return [self.tensor_keys.observation]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Returns ``TensorDict(loss_novelty=...)`` on the batch's observations."""
+        obs = tensordict.get(self.tensor_keys.observation, None)
+        if obs is None:
+            raise KeyError(
+                f"NoveltyLoss: key {self.tensor_keys.observation!r} not found; got keys "
+                f"{sorted(map(str, tensordict.keys(True, True)))}"
+            )
+        return TensorDict(loss_novelty=self.detector.loss(obs))

@@ -1,0 +1,205 @@
+"""The novelty intrinsic reward as a TorchRL transform."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data.tensor_specs import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms.rnd import RunningMeanStd
+
+from torchrl_novelty.detectors import NoveltyDetector
+
+__all__ = ["NoveltyReward"]
+
+
+class NoveltyReward(Transform):
+    """Writes a detector's novelty, standardised and capped, as an intrinsic reward.
+
+    Implements eq. 2-3 of Kubovčik et al., "Signal Novelty Detection as an
+    Intrinsic Reward for Robotics" (Sensors 2023):
+
+    .. math::
+
+        r = \\mathrm{clamp}\\left(\\frac{err(s) - \\mu}{\\max(\\sigma, \\epsilon)}, 0, r_{max}\\right)
+
+    where ``err(s) = detector.novelty(s)`` and ``mu``, ``sigma`` are the exact
+    population mean and standard deviation of every error seen so far (counted
+    from zero; the current batch is included before it is standardised). With
+    ``max_reward=6`` the clamp is the paper's ReLU6.
+
+    The reward is always that of the transition's next state ``("next", in_key)``.
+    The transform works in two places (the paper's Table 4):
+
+    - inside an env (:class:`~torchrl.envs.TransformedEnv`, ``Compose``, batched
+      envs): the reward is computed at collection time and stored with the data;
+    - appended to a replay buffer: ``forward`` recomputes ``("next", out_key)``
+      from ``("next", in_key)`` with the current detector on every sampled batch.
+      Use ``t.clone()`` to get a second transform sharing the detector and stats.
+
+    In both places the statistics are updated with each batch of errors, unless
+    :meth:`freeze` was called. TorchRL puts transforms in ``eval()`` mode inside
+    envs and buffers, so the update does not depend on ``self.training``.
+
+    Args:
+        detector: the novelty detector (e.g. :class:`~torchrl_novelty.detectors.AutoEncoder`).
+            It is a submodule: its weights are in ``state_dict()``.
+        in_keys: the observation key, read under ``"next"``. Default ``("observation",)``.
+        out_keys: the reward key, written under ``"next"`` and registered in the
+            reward spec. Default ``("intrinsic_reward",)``.
+        max_reward: upper cap of the reward (6 is ReLU6).
+        eps: floor of the standard deviation, so the first batches stay finite.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import GymEnv, TransformedEnv
+        >>> from torchrl_novelty.detectors import AutoEncoder
+        >>> from torchrl_novelty.transforms import NoveltyReward
+        >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
+        <torch._C.Generator object at ...>
+        >>> env = TransformedEnv(GymEnv("CartPole-v1"), NoveltyReward(AutoEncoder(4)))
+        >>> td = env.rollout(5)
+        >>> td["next", "intrinsic_reward"].shape
+        torch.Size([5, 1])
+        >>> bool(((td["next", "intrinsic_reward"] >= 0) & (td["next", "intrinsic_reward"] <= 6)).all())
+        True
+        >>> int(env.transform.count)
+        5
+    """
+
+    def __init__(
+        self,
+        detector: NoveltyDetector,
+        in_keys: Sequence[NestedKey] = ("observation",),
+        out_keys: Sequence[NestedKey] = ("intrinsic_reward",),
+        max_reward: float = 6.0,
+        eps: float = 1e-7,
+    ) -> None:
+        if not callable(getattr(detector, "novelty", None)):
+            raise TypeError(
+                "detector must have a novelty(obs) method (see torchrl_novelty.detectors); "
+                f"got {type(detector).__name__}"
+            )
+        in_keys, out_keys = list(in_keys), list(out_keys)
+        if len(in_keys) != 1 or len(out_keys) != 1:
+            raise ValueError(
+                f"NoveltyReward takes exactly one in_key and one out_key; got in_keys={in_keys}, "
+                f"out_keys={out_keys}"
+            )
+        if not max_reward > 0:
+            raise ValueError(f"max_reward must be > 0; got {max_reward!r}")
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0; got {eps!r}")
+        super().__init__(in_keys=in_keys, out_keys=out_keys)
+        self.detector = detector
+        # count starts at exactly 0 and float64 keeps the streaming stats exact
+        # over millions of errors.
+        self.stats = RunningMeanStd(shape=(), epsilon=0.0).double()
+        self.max_reward = float(max_reward)
+        self.eps = float(eps)
+        self._frozen = False
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """Running mean of the novelty errors seen so far."""
+        return self.stats.mean
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Running (population) standard deviation of the novelty errors."""
+        return self.stats.var.sqrt()
+
+    @property
+    def count(self) -> torch.Tensor:
+        """Number of novelty errors the statistics have seen."""
+        return self.stats.count
+
+    @property
+    def frozen(self) -> bool:
+        """Whether the running statistics are held fixed."""
+        return self._frozen
+
+    def freeze(self) -> NoveltyReward:
+        """Stops updating the running statistics (e.g. for evaluation)."""
+        self._frozen = True
+        return self
+
+    def unfreeze(self) -> NoveltyReward:
+        """Resumes updating the running statistics."""
+        self._frozen = False
+        return self
+
+    @torch.no_grad()
+    def intrinsic_reward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Updates the statistics with ``obs``'s errors (unless frozen) and returns the rewards.
+
+        Args:
+            obs: observations of shape ``[*B, n_features]``.
+
+        Returns:
+            the rewards, shape ``[*B, 1]``, in ``[0, max_reward]``.
+        """
+        err = self.detector.novelty(obs.to(self._detector_dtype()))
+        if not self._frozen:
+            self.stats.update(err)
+        sigma = self.stats.var.sqrt().clamp_min(self.eps)
+        reward = ((err - self.stats.mean) / sigma).clamp(0.0, self.max_reward)
+        return reward.to(err.dtype)
+
+    def _detector_dtype(self) -> torch.dtype:
+        param = next(self.detector.parameters(), None)
+        return torch.get_default_dtype() if param is None else param.dtype
+
+    def _write_reward(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        in_key, out_key = self.in_keys[0], self.out_keys[0]
+        obs = next_tensordict.get(in_key, None)
+        if obs is None:
+            raise KeyError(
+                f"NoveltyReward: in_key {in_key!r} not found under 'next'; available keys: "
+                f"{sorted(map(str, next_tensordict.keys(True, True)))}"
+            )
+        return next_tensordict.set(out_key, self.intrinsic_reward(obs))
+
+    def _step(
+        self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
+    ) -> TensorDictBase:
+        return self._write_reward(next_tensordict)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # Nothing to write outside a step: a reset has no reward.
+        return next_tensordict
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Recomputes ``("next", out_key)`` of a batch of transitions (replay-buffer use)."""
+        next_tensordict = tensordict.get("next", None)
+        if next_tensordict is None:
+            raise KeyError(
+                "NoveltyReward.forward expects transitions with a 'next' entry holding "
+                f"{self.in_keys[0]!r}; got keys {sorted(map(str, tensordict.keys()))}"
+            )
+        self._write_reward(next_tensordict)
+        return tensordict
+
+    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        shape, device = reward_spec.shape + (1,), reward_spec.device
+        parent = self.parent
+        if parent is not None:
+            for reward_key in parent.reward_keys:
+                if reward_key in reward_spec.keys(True, True):
+                    shape = reward_spec[reward_key].shape
+                    device = reward_spec[reward_key].device
+                    break
+        reward_spec[self.out_keys[0]] = Unbounded(
+            shape=shape, device=device, dtype=self._detector_dtype()
+        )
+        return reward_spec
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(detector={type(self.detector).__name__}, "
+            f"in_keys={self.in_keys}, out_keys={self.out_keys}, max_reward={self.max_reward}, "
+            f"frozen={self._frozen})"
+        )
