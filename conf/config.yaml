@@ -1,0 +1,53 @@
+# The paper's agent (Kubovcik et al., Sensors 2023, Table 2). Every knob is a CLI override:
+#   python run.py env=acrobot reward=dual reward.beta=0.5 agent.lr=1e-3
+defaults:
+  - env: mountaincar
+  - reward: intrinsic
+  - novelty: autoencoder
+  - timing: update
+  - _self_
+
+seed: 0
+device: cpu
+threads: 1            # torch threads per run; 1 lets two runs share two cores
+resume: null          # a run dir to continue from its last checkpoint
+
+budget:
+  max_episodes: 2000  # the paper's "Epochs"
+  max_frames: null    # optional cap on env frames
+
+agent:
+  hidden: [512, 256]
+  lr: 3.0e-4
+  grad_clip: 1.0      # global gradient-norm clip
+  tau: 0.01           # soft target update per gradient step
+  gamma: 0.99
+  double_dqn: false
+  loss_function: smooth_l1   # l2 | smooth_l1 | logcosh (the authors' Keras code)
+
+buffer:
+  size: 1000000
+  batch_size: 256     # training starts once the buffer holds this many transitions
+
+collector:
+  frames_per_batch: 1       # env frames collected between updates
+  updates_per_batch: null   # gradient steps per collected batch; null = frames_per_batch (one per frame)
+
+exploration:
+  init_temperature: 1.0
+  min_temperature: 0.01
+  decay: 1.0e-5       # temperature decrement per env frame
+
+logger:
+  backend: csv        # csv | tensorboard | wandb (offline) | mlflow | none
+  progress: true      # tqdm progress bar
+  checkpoint_every: 100   # episodes between resumable checkpoints (0: only at exit)
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${reward.mode}_${timing.name}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}

@@ -1,0 +1,3 @@
+name: cartpole
+id: CartPole-v1
+threshold: 475      # gymnasium's reward_threshold

@@ -1,0 +1,3 @@
+name: mountaincar
+id: MountainCar-v0
+threshold: -110     # gymnasium's reward_threshold

@@ -1,0 +1,5 @@
+# Eq. 5: two Q-heads, each with its own reward and discount; act on Q_ext + beta * Q_int.
+mode: dual
+beta: 1.0
+gamma_intrinsic: 0.99
+intrinsic_episodic: true   # false: the intrinsic head bootstraps through termination (RND)

@@ -1,0 +1,5 @@
+# Standard DQN on the env's reward (the baseline).
+mode: extrinsic
+beta: 1.0
+gamma_intrinsic: 0.99
+intrinsic_episodic: true

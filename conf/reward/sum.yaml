@@ -1,0 +1,5 @@
+# Eq. 4: one Q-head on reward + beta * intrinsic_reward.
+mode: sum
+beta: 1.0
+gamma_intrinsic: 0.99
+intrinsic_episodic: true

@@ -1,0 +1,37 @@
+"""Trains the paper's agent: ``python run.py [group=option ...] [key=value ...]``.
+
+Examples:
+    python run.py                                  # MountainCar, intrinsic reward only
+    python run.py env=acrobot reward=dual reward.beta=0.5
+    python run.py -m seed=0,1,2 env=cartpole,acrobot
+    python run.py resume=outputs/<date>/<run>      # continue an interrupted run
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from torchrl_novelty.checkpoint import CheckpointError
+from torchrl_novelty.config import ConfigError
+from torchrl_novelty.train import NonFiniteError, train
+
+log = logging.getLogger("run")
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    try:
+        summary = train(cfg, HydraConfig.get().runtime.output_dir)
+    except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(1)
+    log.info("%s", summary)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""Builds the training components from a validated config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from omegaconf import DictConfig
+from tensordict.nn import TensorDictSequential
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import TransformedEnv
+from torchrl.objectives import SoftUpdate
+
+from torchrl_novelty.detectors import AutoEncoder, NoveltyDetector
+from torchrl_novelty.envs import check_env_id, env_threshold, make_env
+from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.transforms import NoveltyReward
+
+__all__ = ["Components", "build", "components_state", "load_components_state", "make_actor", "make_detector"]
+
+
+@dataclass
+class Components:
+    """Everything a training run is made of.
+
+    ``novelty`` is the transform that computes the rewards used for learning:
+    in the env when ``timing=stored``, in the replay buffer when ``timing=update``
+    (the env then holds a frozen clone that only measures the episode's
+    intrinsic score). It is ``None`` for ``reward=extrinsic``.
+    """
+
+    env: TransformedEnv
+    actor: DuelingQValueActor
+    exploration: BoltzmannExploration
+    policy: TensorDictSequential
+    dqn_loss: DualRewardDQNLoss
+    target_updater: SoftUpdate
+    dqn_optimizer: torch.optim.Optimizer
+    buffer: TensorDictReplayBuffer
+    threshold: float
+    novelty: NoveltyReward | None = None
+    novelty_loss: NoveltyLoss | None = None
+    novelty_optimizer: torch.optim.Optimizer | None = None
+
+
+def make_detector(cfg: DictConfig, n_features: int) -> NoveltyDetector:
+    """The novelty detector named by ``cfg.novelty.name``."""
+    return AutoEncoder(
+        n_features, latent_size=cfg.novelty.latent_size, hidden=tuple(cfg.novelty.hidden)
+    )
+
+
+def make_actor(cfg: DictConfig, env: TransformedEnv) -> DuelingQValueActor:
+    """The greedy dueling Q-value actor for ``env`` (two heads when ``reward.mode=dual``)."""
+    network = DuelingQNetwork(
+        env.observation_spec["observation"].shape[-1],
+        env.action_spec.space.n,
+        hidden=tuple(cfg.agent.hidden),
+        num_heads=2 if cfg.reward.mode == "dual" else 1,
+    )
+    return DuelingQValueActor(network, env.action_spec, beta=cfg.reward.beta)
+
+
+def build(cfg: DictConfig, first_episode: int = 0) -> Components:
+    """Builds env, agent, losses, optimizers and replay buffer for ``cfg``.
+
+    Args:
+        cfg: a config that passed :func:`torchrl_novelty.config.validate`.
+        first_episode: index of the first episode (a resumed run continues the
+            per-episode seeds where it stopped).
+    """
+    env_id, device = cfg.env.id, torch.device(cfg.device)
+    novelty = None
+    if cfg.reward.mode != "extrinsic":
+        probe = check_env_id(env_id)
+        n_features = probe.observation_space.shape[0]
+        probe.close()
+        detector = make_detector(cfg, n_features).to(device)
+        novelty = NoveltyReward(detector, max_reward=cfg.novelty.max_reward).to(device)
+    in_env = novelty
+    if novelty is not None and cfg.timing.name == "update":
+        in_env = novelty.clone().freeze()
+    env = make_env(env_id, seed=cfg.seed, novelty=in_env, episode=first_episode, device=cfg.device)
+
+    actor = make_actor(cfg, env).to(device)
+    exploration = BoltzmannExploration(
+        env.action_spec,
+        init_temperature=cfg.exploration.init_temperature,
+        min_temperature=cfg.exploration.min_temperature,
+        decay=cfg.exploration.decay,
+    ).to(device)
+    dqn_loss = DualRewardDQNLoss(
+        actor,
+        cfg.reward.mode,
+        gamma=cfg.agent.gamma,
+        gamma_intrinsic=cfg.reward.gamma_intrinsic,
+        beta=cfg.reward.beta,
+        double_dqn=cfg.agent.double_dqn,
+        loss_function=cfg.agent.loss_function,
+        intrinsic_episodic=cfg.reward.intrinsic_episodic,
+    )
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.buffer.size, device=device),
+        batch_size=cfg.buffer.batch_size,
+    )
+    parts = Components(
+        env=env,
+        actor=actor,
+        exploration=exploration,
+        policy=TensorDictSequential(actor, exploration),
+        dqn_loss=dqn_loss,
+        target_updater=SoftUpdate(dqn_loss, tau=cfg.agent.tau),
+        dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr),
+        buffer=buffer,
+        threshold=env_threshold(env_id, cfg.env.threshold),
+    )
+    if novelty is not None:
+        if cfg.timing.name == "update":
+            buffer.append_transform(novelty)
+        parts.novelty = novelty
+        parts.novelty_loss = NoveltyLoss(novelty.detector)
+        parts.novelty_optimizer = torch.optim.Adam(novelty.detector.parameters(), lr=cfg.novelty.lr)
+    return parts
+
+
+def components_state(parts: Components) -> dict:
+    """The learnable state of ``parts`` (networks, target, detector, stats, schedule, optimizers)."""
+    state = {
+        "dqn_loss": parts.dqn_loss.state_dict(),
+        "exploration": parts.exploration.state_dict(),
+        "dqn_optimizer": parts.dqn_optimizer.state_dict(),
+    }
+    if parts.novelty is not None:
+        state["novelty"] = parts.novelty.state_dict()
+        state["novelty_optimizer"] = parts.novelty_optimizer.state_dict()
+    return state
+
+
+def load_components_state(parts: Components, state: dict) -> None:
+    """Restores what :func:`components_state` saved."""
+    parts.dqn_loss.load_state_dict(state["dqn_loss"])
+    parts.exploration.load_state_dict(state["exploration"])
+    parts.dqn_optimizer.load_state_dict(state["dqn_optimizer"])
+    if parts.novelty is not None:
+        parts.novelty.load_state_dict(state["novelty"])
+        parts.novelty_optimizer.load_state_dict(state["novelty_optimizer"])

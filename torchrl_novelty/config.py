@@ -1,0 +1,116 @@
+"""Validation of the composed Hydra config, before anything is built."""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Callable
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_novelty.envs import check_env_id, env_threshold
+from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
+
+__all__ = ["ConfigError", "validate", "NOVELTY_DETECTORS", "TIMINGS", "LOGGERS"]
+
+NOVELTY_DETECTORS = ("autoencoder",)
+TIMINGS = ("stored", "update")
+#: logger backend -> the package it needs
+LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
+
+
+class ConfigError(ValueError):
+    """A config value is invalid; the message names the key, the value and what is allowed."""
+
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    try:
+        return OmegaConf.select(cfg, key, throw_on_missing=True)
+    except Exception as err:  # MissingMandatoryValue and interpolation errors
+        raise ConfigError(f"{key}: {err}".splitlines()[0]) from None
+
+
+def _require(cfg: DictConfig, key: str, ok: Callable[[Any], bool], allowed: str) -> Any:
+    value = _get(cfg, key)
+    try:
+        good = ok(value)
+    except TypeError:
+        good = False
+    if not good:
+        raise ConfigError(f"{key} must be {allowed}; got {value!r}")
+    return value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _positive_ints(value: Any) -> bool:
+    return all(_is_int(v) and v >= 1 for v in value)
+
+
+def validate(cfg: DictConfig) -> None:
+    """Checks every value the run uses; raises :class:`ConfigError` on the first bad one.
+
+    Args:
+        cfg: the composed config (``conf/config.yaml`` and its groups).
+
+    Raises:
+        ConfigError: with a one-line message naming the key, the value and the valid choices.
+    """
+    _require(cfg, "seed", _is_int, "an integer")
+    _require(cfg, "threads", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+    _require(cfg, "device", lambda v: isinstance(v, str) and v.split(":")[0] in ("cpu", "cuda"), "'cpu' or 'cuda[:N]'")
+    _require(cfg, "budget.max_episodes", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+    _require(cfg, "budget.max_frames", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
+
+    _require(cfg, "reward.mode", lambda v: v in REWARD_MODES, f"one of {', '.join(REWARD_MODES)}")
+    _require(cfg, "reward.beta", lambda v: _is_number(v) and v >= 0, "a number >= 0")
+    unit = "a number in (0, 1]"
+    _require(cfg, "reward.gamma_intrinsic", lambda v: _is_number(v) and 0 < v <= 1, unit)
+    _require(cfg, "reward.intrinsic_episodic", lambda v: isinstance(v, bool), "true or false")
+
+    _require(cfg, "agent.hidden", lambda v: len(v) >= 1 and _positive_ints(v), "a non-empty list of integers >= 1")
+    _require(cfg, "agent.lr", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "agent.grad_clip", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "agent.tau", lambda v: _is_number(v) and 0 < v <= 1, unit)
+    _require(cfg, "agent.gamma", lambda v: _is_number(v) and 0 < v <= 1, unit)
+    _require(cfg, "agent.double_dqn", lambda v: isinstance(v, bool), "true or false")
+    _require(cfg, "agent.loss_function", lambda v: v in LOSS_FUNCTIONS, f"one of {', '.join(LOSS_FUNCTIONS)}")
+
+    batch_size = _require(cfg, "buffer.batch_size", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+    _require(cfg, "buffer.size", lambda v: _is_int(v) and v >= batch_size, f"an integer >= buffer.batch_size ({batch_size})")
+    _require(cfg, "collector.frames_per_batch", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+    _require(cfg, "collector.updates_per_batch", lambda v: v is None or (_is_int(v) and v >= 0), "null or an integer >= 0")
+
+    min_t = _require(cfg, "exploration.min_temperature", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "exploration.init_temperature", lambda v: _is_number(v) and v >= min_t, f"a number >= exploration.min_temperature ({min_t})")
+    _require(cfg, "exploration.decay", lambda v: _is_number(v) and v >= 0, "a number >= 0")
+
+    _require(cfg, "novelty.name", lambda v: v in NOVELTY_DETECTORS, f"one of {', '.join(NOVELTY_DETECTORS)}")
+    _require(cfg, "novelty.hidden", _positive_ints, "a list of integers >= 1")
+    _require(cfg, "novelty.latent_size", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
+    _require(cfg, "novelty.lr", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "novelty.grad_clip", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "novelty.max_reward", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "timing.name", lambda v: v in TIMINGS, f"one of {', '.join(TIMINGS)}")
+
+    backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
+    package = LOGGERS[backend]
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ConfigError(f"logger.backend={backend} needs the {package} package: pip install {package}")
+    _require(cfg, "logger.checkpoint_every", lambda v: _is_int(v) and v >= 0, "an integer >= 0")
+
+    env_id = _require(cfg, "env.id", lambda v: isinstance(v, str) and v, "a gymnasium env id")
+    try:
+        check_env_id(env_id).close()
+        threshold = _get(cfg, "env.threshold")
+        if threshold is not None and not _is_number(threshold):
+            raise ValueError(f"env.threshold must be a number or null; got {threshold!r}")
+        env_threshold(env_id, threshold)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None

@@ -1,0 +1,111 @@
+"""Per-episode metrics: ``metrics.csv`` and ``timing.csv`` in the run dir, plus a TorchRL logger.
+
+``metrics.csv`` holds only what the seed determines (same seed and threads give
+the same file); wall-clock numbers go to ``timing.csv``. Both are flushed every
+episode, so a killed run keeps every finished episode.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+from torchrl.record.loggers import Logger, get_logger
+
+__all__ = ["METRICS", "TIMING", "MetricsWriter", "read_metrics"]
+
+METRICS = (
+    "episode",
+    "frames",
+    "length",
+    "score",
+    "intrinsic_score",
+    "temperature",
+    "loss_dqn",
+    "loss_novelty",
+    "reward_mean",
+    "reward_std",
+    "updates",
+)
+TIMING = ("episode", "wall_time", "fps")
+
+
+def _format(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+class _CsvTable:
+    def __init__(self, path: Path, columns: tuple[str, ...], keep_until_episode: int | None) -> None:
+        self.columns = columns
+        rows = read_metrics(path) if keep_until_episode is not None and path.is_file() else []
+        self._file = open(path, "w", newline="")
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(columns)
+        for row in rows:
+            if int(row["episode"]) <= keep_until_episode:
+                self._writer.writerow([row[c] for c in columns])
+        self._file.flush()
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._writer.writerow([_format(row.get(c)) for c in self.columns])
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class MetricsWriter:
+    """Writes one row per episode to the run dir and to a TorchRL logger.
+
+    Args:
+        run_dir: the run's output directory.
+        backend: ``csv``, ``tensorboard``, ``wandb`` (offline), ``mlflow`` or ``none``.
+        experiment: the experiment name the logger files its data under.
+        resume_episode: when resuming, rows after this episode are dropped
+            (they were logged after the checkpoint the run restarts from).
+    """
+
+    def __init__(
+        self,
+        run_dir: Path,
+        backend: str,
+        experiment: str,
+        resume_episode: int | None = None,
+    ) -> None:
+        self.metrics = _CsvTable(run_dir / "metrics.csv", METRICS, resume_episode)
+        self.timing = _CsvTable(run_dir / "timing.csv", TIMING, resume_episode)
+        self.logger: Logger | None = None
+        if backend != "none":
+            kwargs: dict[str, Any] = {}
+            if backend == "wandb":
+                kwargs = {"offline": True, "save_dir": str(run_dir / "logs")}
+            elif backend == "mlflow":
+                kwargs = {"tracking_uri": (run_dir / "logs" / "mlruns").as_uri()}
+            self.logger = get_logger(backend, str(run_dir / "logs"), experiment, **kwargs)
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Records one episode (keys of :data:`METRICS` and :data:`TIMING`)."""
+        self.metrics.write(row)
+        self.timing.write(row)
+        if self.logger is not None:
+            for key, value in row.items():
+                if key not in ("episode", "frames") and value is not None and not (
+                    isinstance(value, float) and math.isnan(value)
+                ):
+                    self.logger.log_scalar(key, float(value), step=int(row["frames"]))
+
+    def close(self) -> None:
+        self.metrics.close()
+        self.timing.close()
+
+
+def read_metrics(path: str | Path) -> list[dict[str, str]]:
+    """Reads ``metrics.csv`` (or ``timing.csv``) as a list of rows."""
+    with open(path, newline="") as file:
+        return list(csv.DictReader(file))

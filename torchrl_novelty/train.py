@@ -1,0 +1,273 @@
+"""The training loop and the paper's stop rule.
+
+One loop, top to bottom: collect a frame, store it, sample a batch, train the
+detector, train the Q-network, soft-update the target, anneal the temperature,
+and at each episode end log it and apply the stop rule (Kubovčik et al.,
+Sensors 2023: up to 2000 episodes; success at the first training episode whose
+extrinsic return is above the threshold, whose policy is saved as the winner).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import random
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from tqdm.auto import tqdm
+
+from torchrl_novelty.builders import Components, build, components_state, load_components_state
+from torchrl_novelty.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_novelty.config import ConfigError, validate
+from torchrl_novelty.metrics import MetricsWriter
+from torchrl_novelty.signals import StopRequest
+
+__all__ = ["NonFiniteError", "Progress", "train"]
+
+log = logging.getLogger(__name__)
+
+
+class NonFiniteError(RuntimeError):
+    """A NaN or inf appeared in a reward or a loss; the message says where and when."""
+
+
+@dataclass
+class Progress:
+    """Counters of a run, saved in every checkpoint."""
+
+    episode: int = 0
+    frames: int = 0
+    updates: int = 0
+    wall_time: float = 0.0
+    stop_reason: str | None = None
+
+
+def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:
+    if not torch.isfinite(value).all():
+        raise NonFiniteError(f"non-finite {what} at frame {progress.frames} (update {progress.updates + 1})")
+
+
+def _optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, clip: float) -> None:
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    torch.nn.utils.clip_grad_norm_(params, clip)
+    optimizer.step()
+
+
+def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str, float]:
+    """One gradient step of the detector and one of the Q-network on a sampled batch."""
+    batch = parts.buffer.sample()  # timing=update: NoveltyReward recomputes the reward here
+    losses = {}
+    if parts.novelty is not None:
+        _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
+        loss_novelty = parts.novelty_loss(batch)["loss_novelty"]
+        _check_finite(loss_novelty, "loss_novelty", progress)
+        _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
+        losses["loss_novelty"] = loss_novelty.item()
+    loss_dqn = parts.dqn_loss(batch)["loss"]
+    _check_finite(loss_dqn, "loss_dqn", progress)
+    _optimizer_step(parts.dqn_optimizer, loss_dqn, cfg.agent.grad_clip)
+    parts.target_updater.step()
+    progress.updates += 1
+    losses["loss_dqn"] = loss_dqn.item()
+    return losses
+
+
+def _finished_episodes(batch: TensorDictBase, frames_before: int) -> list[dict[str, Any]]:
+    """One partial metrics row per episode that ended in ``batch``."""
+    nxt = batch["next"]
+    rows = []
+    for i in nxt["done"].reshape(-1).nonzero().reshape(-1).tolist():
+        rows.append({
+            "frames": frames_before + i + 1,
+            "length": int(nxt["step_count"][i]),
+            "score": float(nxt["episode_reward"][i]),
+            "intrinsic_score": float(nxt["episode_intrinsic_reward"][i])
+            if "episode_intrinsic_reward" in nxt.keys() else None,
+        })
+    return rows
+
+
+def _mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def _seed(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict]:
+    run_dir = Path(cfg.resume)
+    checkpoint = load_checkpoint(run_dir / "last.pt")
+    if checkpoint.get("kind") != "training":
+        raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
+    saved = OmegaConf.create(checkpoint["config"])
+    saved.resume = None
+    return saved, run_dir, checkpoint
+
+
+def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
+    """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
+
+    ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
+    ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer/``, logger
+    files under ``logs/`` and a one-line ``summary.json``. With
+    ``cfg.resume=<run dir>`` the run continues there from its ``last.pt``, with the
+    config it was started with.
+
+    Returns:
+        the summary (also written to ``summary.json``).
+
+    Raises:
+        ConfigError: a config value is invalid (before anything is built).
+        NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
+    """
+    checkpoint = None
+    if cfg.get("resume"):
+        cfg, run_dir, checkpoint = _resumed_config(cfg)
+    validate(cfg)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
+    progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
+    if progress.stop_reason in ("solved", "max_episodes", "max_frames"):
+        log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
+        return json.loads((run_dir / "summary.json").read_text())
+    progress.stop_reason = None
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+
+    _seed(cfg.seed)
+    parts = build(cfg, first_episode=progress.episode)
+    collector = Collector(parts.env, parts.policy, frames_per_batch=cfg.collector.frames_per_batch,
+                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
+    if checkpoint:
+        load_components_state(parts, checkpoint["state"])
+        parts.buffer.loads(str(run_dir / "buffer"))
+        torch.set_rng_state(checkpoint["rng"]["torch"])
+        random.setstate(checkpoint["rng"]["python"])
+    metrics = MetricsWriter(run_dir, cfg.logger.backend, f"{cfg.env.name}_{cfg.reward.mode}",
+                            resume_episode=progress.episode if checkpoint else None)
+    updates_per_batch = cfg.collector.updates_per_batch
+    if updates_per_batch is None:
+        updates_per_batch = cfg.collector.frames_per_batch
+    max_frames = cfg.budget.max_frames or float("inf")
+    episode_losses: dict[str, list[float]] = {"loss_dqn": [], "loss_novelty": []}
+    winning_score = None
+    stored_keys = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated")]
+    if parts.novelty is not None and cfg.timing.name == "stored":
+        stored_keys.append(("next", "intrinsic_reward"))
+    config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    start, wall_before = time.perf_counter(), progress.wall_time
+
+    def save_last(with_buffer: bool = True) -> None:
+        progress.wall_time = wall_before + time.perf_counter() - start
+        if with_buffer:
+            parts.buffer.dumps(str(run_dir / "buffer"))
+        else:
+            shutil.rmtree(run_dir / "buffer", ignore_errors=True)
+        save_checkpoint(run_dir / "last.pt", {
+            "kind": "training", "config": config_yaml, "progress": asdict(progress),
+            "state": components_state(parts),
+            "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
+        })
+
+    bar = tqdm(total=cfg.budget.max_episodes, initial=progress.episode, unit="ep",
+               disable=not cfg.logger.progress, dynamic_ncols=True)
+    try:
+        with StopRequest() as stop:
+            for batch in collector:
+                # Store the frames, then anneal the temperature by as many frames.
+                frames_before = progress.frames
+                parts.buffer.extend(batch.select(*stored_keys))
+                parts.exploration.step(batch.numel())
+                progress.frames += batch.numel()
+
+                # Learn: one detector step and one Q step per frame (paper), once the buffer holds a batch.
+                if len(parts.buffer) >= cfg.buffer.batch_size:
+                    for _ in range(updates_per_batch):
+                        for key, value in _update(parts, cfg, progress).items():
+                            episode_losses[key].append(value)
+
+                # Log each finished episode and apply the stop rule.
+                for row in _finished_episodes(batch, frames_before):
+                    progress.episode += 1
+                    elapsed = wall_before + time.perf_counter() - start
+                    row.update(
+                        episode=progress.episode, temperature=parts.exploration.temperature.item(),
+                        loss_dqn=_mean(episode_losses["loss_dqn"]),
+                        loss_novelty=_mean(episode_losses["loss_novelty"]),
+                        reward_mean=parts.novelty.mean.item() if parts.novelty else None,
+                        reward_std=parts.novelty.std.item() if parts.novelty else None,
+                        updates=progress.updates, wall_time=elapsed, fps=progress.frames / max(elapsed, 1e-9),
+                    )
+                    episode_losses = {key: [] for key in episode_losses}
+                    metrics.write(row)
+                    bar.update(1)
+                    bar.set_postfix(frames=row["frames"], score=row["score"], intrinsic=row["intrinsic_score"],
+                                    T=round(row["temperature"], 4), fps=round(row["fps"]))
+                    if row["score"] > parts.threshold:
+                        progress.stop_reason, winning_score = "solved", row["score"]
+                        save_checkpoint(run_dir / "winner.pt", {
+                            "kind": "policy", "config": config_yaml, "episode": progress.episode,
+                            "frames": row["frames"], "score": row["score"],
+                            "actor": parts.actor.state_dict(),
+                            "novelty": parts.novelty.state_dict() if parts.novelty else None,
+                        })
+                        break
+                    if progress.episode >= cfg.budget.max_episodes:
+                        progress.stop_reason = "max_episodes"
+                        break
+                    if stop.requested:
+                        progress.stop_reason = "interrupted"
+                        break
+                    if cfg.logger.checkpoint_every and progress.episode % cfg.logger.checkpoint_every == 0:
+                        save_last()
+                if progress.stop_reason is None and progress.frames >= max_frames:
+                    progress.stop_reason = "max_frames"
+                if progress.stop_reason is not None:
+                    break
+    except NonFiniteError as err:
+        progress.stop_reason = "non_finite"
+        save_last()
+        _write_summary(run_dir, cfg, parts, progress, winning_score)
+        raise NonFiniteError(f"{err}; checkpoint saved to {run_dir / 'last.pt'}") from None
+    finally:
+        bar.close()
+        collector.shutdown()
+        metrics.close()
+
+    interrupted = progress.stop_reason == "interrupted"
+    save_last(with_buffer=interrupted)  # a finished run needs no replay buffer
+    if interrupted:
+        log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
+    return _write_summary(run_dir, cfg, parts, progress, winning_score)
+
+
+def _write_summary(
+    run_dir: Path, cfg: DictConfig, parts: Components, progress: Progress, winning_score: float | None
+) -> dict[str, Any]:
+    summary = {
+        "solved": progress.stop_reason == "solved",
+        "stop_reason": progress.stop_reason,
+        "episodes": progress.episode,
+        "frames": progress.frames,
+        "updates": progress.updates,
+        "winning_score": winning_score,
+        "threshold": parts.threshold,
+        "wall_time": progress.wall_time,
+        "env": cfg.env.id, "reward": cfg.reward.mode, "timing": cfg.timing.name, "seed": cfg.seed,
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary) + "\n")
+    return summary
