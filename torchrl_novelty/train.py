@@ -215,8 +215,9 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                     episode_losses = {key: [] for key in episode_losses}
                     metrics.write(row)
                     bar.update(1)
-                    bar.set_postfix(frames=row["frames"], score=row["score"], intrinsic=row["intrinsic_score"],
-                                    T=round(row["temperature"], 4), fps=round(row["fps"]))
+                    bar.set_postfix({"frames": row["frames"], "score": row["score"],
+                                     "intrinsic": row["intrinsic_score"], "T": round(row["temperature"], 4),
+                                     "fps": round(row["fps"])})
                     if row["score"] > parts.threshold:
                         progress.stop_reason, winning_score = "solved", row["score"]
                         save_checkpoint(run_dir / "winner.pt", {

@@ -1,0 +1,117 @@
+import itertools
+
+import pytest
+import torch
+from hydra.errors import MissingConfigException
+from tensordict import TensorDict
+
+from conftest import TINY, make_config
+from torchrl_novelty.builders import build
+from torchrl_novelty.config import ConfigError, validate
+from torchrl_novelty.transforms import NoveltyReward
+
+ENVS = ("cartpole", "acrobot", "mountaincar", "lunarlander")
+REWARDS = ("extrinsic", "intrinsic", "sum", "dual")
+TIMINGS = ("stored", "update")
+
+
+def test_defaults_are_the_papers_table_2():
+    cfg = make_config()
+    assert (cfg.env.id, cfg.reward.mode, cfg.timing.name) == ("MountainCar-v0", "intrinsic", "update")
+    assert cfg.budget.max_episodes == 2000 and cfg.buffer.size == 1_000_000 and cfg.buffer.batch_size == 256
+    assert (cfg.exploration.init_temperature, cfg.exploration.min_temperature, cfg.exploration.decay) == (1.0, 0.01, 1e-5)
+    assert (cfg.agent.lr, cfg.agent.grad_clip, cfg.agent.tau, cfg.agent.gamma) == (3e-4, 1.0, 0.01, 0.99)
+    assert list(cfg.agent.hidden) == [512, 256] and list(cfg.novelty.hidden) == [128, 64, 32, 16]
+    assert cfg.collector.frames_per_batch == 1 and cfg.collector.updates_per_batch is None
+
+
+@pytest.mark.parametrize("env, threshold", [
+    ("cartpole", 475), ("acrobot", -100), ("mountaincar", -110), ("lunarlander", 200)
+])
+def test_env_files_hold_gymnasiums_thresholds(env, threshold):
+    cfg = make_config(f"env={env}")
+    assert cfg.env.threshold == threshold
+    assert build(make_config(f"env={env}", "reward=extrinsic")).threshold == threshold
+
+
+@pytest.mark.parametrize("env, reward, timing", list(itertools.product(ENVS, REWARDS, TIMINGS)))
+def test_every_combination_composes_and_builds(env, reward, timing):
+    cfg = make_config(f"env={env}", f"reward={reward}", f"timing={timing}", *TINY)
+    validate(cfg)
+    parts = build(cfg)
+    td = parts.env.rollout(3, parts.policy)
+    assert td["next", "reward"].shape == (3, 1)
+    has_novelty = reward != "extrinsic"
+    assert (parts.novelty is not None) == has_novelty
+    assert ("intrinsic_reward" in td["next"].keys()) == has_novelty
+    in_buffer = any(isinstance(t, NoveltyReward) for t in parts.buffer.transform)
+    assert in_buffer == (has_novelty and timing == "update")
+    assert parts.dqn_loss.mode == reward
+    if has_novelty:
+        parts.buffer.extend(td.reshape(-1))
+        parts.buffer.extend(td.reshape(-1))
+        batch = parts.buffer.sample(4)
+        loss = parts.dqn_loss(batch)["loss"] + parts.novelty_loss(batch)["loss_novelty"]
+        assert torch.isfinite(loss)
+
+
+def test_gym_env_reads_the_threshold_from_gymnasium():
+    parts = build(make_config("env=gym", "env.id=CartPole-v0", "reward=extrinsic", *TINY))
+    assert parts.threshold == 195.0
+
+
+def test_any_override_reaches_the_components():
+    cfg = make_config("env=acrobot", "reward=dual", "reward.beta=0.5", "agent.lr=1e-3", "buffer.batch_size=128",
+                      "exploration.decay=1e-4")
+    parts = build(cfg)
+    assert parts.dqn_loss.beta == 0.5 and parts.actor.beta == 0.5
+    assert parts.dqn_optimizer.param_groups[0]["lr"] == 1e-3
+    assert parts.buffer.batch_size == 128
+    assert parts.exploration.decay == 1e-4
+
+
+@pytest.mark.parametrize("override, message", [
+    ("reward.beta=-1", "reward.beta must be a number >= 0; got -1"),
+    ("agent.gamma=1.5", r"agent.gamma must be a number in \(0, 1\]; got 1.5"),
+    ("agent.gamma=0", r"agent.gamma must be a number in \(0, 1\]; got 0"),
+    ("reward.gamma_intrinsic=0", r"reward.gamma_intrinsic must be a number in \(0, 1\]; got 0"),
+    ("agent.loss_function=huber", "agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
+    ("buffer.batch_size=0", "buffer.batch_size must be an integer >= 1; got 0"),
+    ("buffer.size=10", r"buffer.size must be an integer >= buffer.batch_size \(256\); got 10"),
+    ("exploration.min_temperature=0", "exploration.min_temperature must be a number > 0; got 0"),
+    ("logger.backend=paper", "logger.backend must be one of csv, tensorboard, wandb, mlflow, none; got 'paper'"),
+    ("env.id=Pendulum-v1", "env.id: 'Pendulum-v1' has a Box action space; DQN needs a Discrete one"),
+    ("env.id=NoSuchEnv-v0", "env.id: gymnasium cannot make 'NoSuchEnv-v0'"),
+    ("env.threshold=high", "env.threshold must be a number or null; got 'high'"),
+])
+def test_bad_values_stop_with_one_line_naming_the_key(override, message):
+    with pytest.raises(ConfigError, match=message) as err:
+        validate(make_config(override))
+    assert "\n" not in str(err.value)
+
+
+def test_missing_env_id_for_the_generic_env_is_named():
+    with pytest.raises(ConfigError, match="env.id"):
+        validate(make_config("env=gym"))
+
+
+def test_unknown_group_option_lists_the_valid_ones():
+    with pytest.raises(MissingConfigException, match="mountaincar"):
+        make_config("env=mountaincat")
+
+
+def test_build_rejects_a_continuous_env_before_training():
+    with pytest.raises(ConfigError, match="Discrete"):
+        validate(make_config("env=gym", "env.id=MountainCarContinuous-v0"))
+
+
+def test_update_timing_keeps_a_frozen_measuring_copy_in_the_env():
+    parts = build(make_config("env=cartpole", *TINY))
+    in_env = [t for t in parts.env.transform if isinstance(t, NoveltyReward)][0]
+    assert in_env.frozen and not parts.novelty.frozen
+    assert in_env.detector is parts.novelty.detector
+    before = int(parts.novelty.count)
+    parts.env.rollout(5, parts.policy)
+    assert int(parts.novelty.count) == before  # collection does not move the stats in this timing
+    parts.novelty(TensorDict({("next", "observation"): torch.zeros(3, 4)}, batch_size=[3]))
+    assert int(in_env.count) == before + 3  # ... but they are shared

@@ -1,0 +1,98 @@
+"""The application as a user runs it: ``python run.py ...`` in a subprocess."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import ROOT, TINY, run_app
+
+FAST = ["env=cartpole", *TINY]
+
+
+def test_run_trains_and_writes_its_outputs(tmp_path):
+    run_dir = tmp_path / "run"
+    result = run_app(*FAST, "budget.max_episodes=2", "logger.progress=true", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "2/2 " in result.stderr and "frames=" in result.stderr  # the progress bar
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["env"] == "CartPole-v1"
+    for name in ("config.yaml", "metrics.csv", "timing.csv", "last.pt", ".hydra/overrides.yaml"):
+        assert (run_dir / name).is_file(), name
+
+
+def test_bad_value_stops_with_one_line(tmp_path):
+    result = run_app("reward.beta=-1", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert result.returncode == 1
+    assert result.stderr.strip() == "error: reward.beta must be a number >= 0; got -1"
+
+
+def test_unknown_group_option_lists_the_choices(tmp_path):
+    result = run_app("env=mountaincat", cwd=tmp_path)
+    assert result.returncode != 0
+    assert "mountaincar" in result.stderr and "cartpole" in result.stderr
+
+
+def _job_summaries(sweep_dir):
+    return sorted(json.loads(p.read_text())["seed"] for p in sweep_dir.glob("*/summary.json"))
+
+
+def test_multirun_gives_each_job_its_own_dir(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = run_app("-m", *FAST, "budget.max_episodes=1", "seed=0,1", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert _job_summaries(sweep) == [0, 1]
+    names = sorted(p.name for p in sweep.iterdir() if p.is_dir())
+    assert [name[:2] for name in names] == ["0_", "1_"]
+    assert names[0].endswith("seed=0") and names[1].endswith("seed=1") and "env=cartpole" in names[0]
+
+
+def test_joblib_launcher_runs_jobs_as_parallel_processes(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = run_app("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", *FAST, "budget.max_episodes=1",
+                     "seed=0,1", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "Joblib" in result.stdout + result.stderr
+    assert _job_summaries(sweep) == [0, 1]
+
+
+def test_sigterm_checkpoints_and_resume_matches_an_uninterrupted_run(tmp_path):
+    args = [*FAST, "budget.max_episodes=12"]
+    assert run_app(*args, f"hydra.run.dir={tmp_path / 'whole'}", cwd=tmp_path).returncode == 0
+    run_dir = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    metrics = run_dir / "metrics.csv"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (metrics.is_file() and len(metrics.read_text().splitlines()) > 3):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted" and summary["episodes"] < 12
+    assert (run_dir / "buffer").is_dir()
+    result = run_app(f"resume={run_dir}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert json.loads((run_dir / "summary.json").read_text())["episodes"] == 12
+    assert (run_dir / "metrics.csv").read_text() == (tmp_path / "whole" / "metrics.csv").read_text()
+
+
+def test_evaluate_command_prints_mean_and_std(tmp_path):
+    run_dir = tmp_path / "run"
+    assert run_app("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, f"hydra.run.dir={run_dir}",
+                   cwd=tmp_path).returncode == 0
+    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.evaluate", str(run_dir), "--episodes", "3"],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "±" in result.stdout and "over 3 greedy episodes" in result.stdout and "threshold 20" in result.stdout
+
+
+def test_evaluate_command_explains_a_corrupt_checkpoint(tmp_path):
+    bad = tmp_path / "last.pt"
+    bad.write_bytes(b"not a checkpoint")
+    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.evaluate", str(bad)],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert result.returncode == 1
+    assert result.stderr.startswith(f"error: {bad} is not a readable checkpoint")

@@ -1,0 +1,122 @@
+import json
+
+import pytest
+import torch
+
+from conftest import TINY, make_config
+from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.detectors import AutoEncoder
+from torchrl_novelty.evaluate import evaluate
+from torchrl_novelty.metrics import METRICS, read_metrics
+from torchrl_novelty.train import NonFiniteError, train
+
+
+def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
+    summary = train(tiny_cfg("budget.max_episodes=3"), tmp_path)
+    assert summary == json.loads((tmp_path / "summary.json").read_text())
+    assert summary["episodes"] == 3 and summary["stop_reason"] == "max_episodes" and not summary["solved"]
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3]
+    assert set(rows[0]) == set(METRICS)
+    assert int(rows[-1]["frames"]) == summary["frames"]
+    assert sum(int(r["length"]) for r in rows) == summary["frames"]
+    assert float(rows[0]["temperature"]) == pytest.approx(1.0 - 1e-5 * int(rows[0]["frames"]), abs=1e-6)
+    assert len(read_metrics(tmp_path / "timing.csv")) == 3
+    assert (tmp_path / "config.yaml").is_file()
+    assert list((tmp_path / "logs").rglob("*.csv"))  # the TorchRL CSV logger
+    last = load_checkpoint(tmp_path / "last.pt")
+    assert last["kind"] == "training" and last["progress"]["episode"] == 3
+    assert not (tmp_path / "buffer").exists()  # a finished run keeps no replay buffer
+
+
+def test_training_starts_once_the_buffer_holds_a_batch(tiny_cfg, tmp_path):
+    summary = train(tiny_cfg("budget.max_episodes=2"), tmp_path)
+    assert summary["updates"] == summary["frames"] - 16 + 1
+
+
+def test_updates_per_batch_sets_the_update_to_data_ratio(tiny_cfg, tmp_path):
+    cfg = tiny_cfg("budget.max_frames=64", "collector.frames_per_batch=8", "collector.updates_per_batch=2")
+    summary = train(cfg, tmp_path)
+    assert summary["frames"] == 64 and summary["stop_reason"] == "max_frames"
+    assert summary["updates"] == 2 * (64 - 16) // 8 + 2
+
+
+def test_same_seed_gives_identical_metrics(tiny_cfg, tmp_path):
+    cfg = tiny_cfg("budget.max_episodes=4", "seed=3")
+    train(cfg, tmp_path / "a")
+    train(cfg, tmp_path / "b")
+    first = (tmp_path / "a" / "metrics.csv").read_text()
+    assert first == (tmp_path / "b" / "metrics.csv").read_text()
+    train(tiny_cfg("budget.max_episodes=4", "seed=4"), tmp_path / "c")
+    assert first != (tmp_path / "c" / "metrics.csv").read_text()
+
+
+def test_stop_rule_saves_the_winner_at_the_first_episode_above_threshold(tmp_path):
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY)
+    summary = train(cfg, tmp_path)
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert summary["solved"] and summary["stop_reason"] == "solved"
+    assert float(rows[-1]["score"]) > 20 and all(float(r["score"]) <= 20 for r in rows[:-1])
+    assert summary["winning_score"] == float(rows[-1]["score"]) and summary["episodes"] == len(rows)
+    winner = torch.load(tmp_path / "winner.pt", weights_only=True)
+    assert winner["kind"] == "policy" and winner["episode"] == len(rows)
+    assert "stats.count" in winner["novelty"] and any(k.endswith("weight") for k in winner["actor"])
+
+
+def test_evaluate_plays_the_winner_greedily(tmp_path):
+    train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY), tmp_path)
+    result = evaluate(tmp_path, episodes=3)
+    assert result["checkpoint"].endswith("winner.pt") and len(result["returns"]) == 3
+    assert result["mean"] == pytest.approx(sum(result["returns"]) / 3)
+    assert result["above_threshold"] == (result["mean"] > 20)
+    assert evaluate(tmp_path, episodes=3)["returns"] == result["returns"]  # greedy and seeded
+
+
+def test_evaluate_rejects_bad_episode_counts(tmp_path):
+    with pytest.raises(ValueError, match="episodes must be an integer >= 1; got 0"):
+        evaluate(tmp_path, episodes=0)
+
+
+@pytest.mark.parametrize("timing, stored", [("stored", True), ("update", False)])
+def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_path, monkeypatch, timing, stored):
+    seen = {}
+    import torchrl_novelty.train as train_module
+
+    original = train_module._update
+
+    def spy(parts, cfg, progress):
+        seen["stored"] = ("next", "intrinsic_reward") in parts.buffer.storage[:1].keys(True)
+        return original(parts, cfg, progress)
+
+    monkeypatch.setattr(train_module, "_update", spy)
+    train(tiny_cfg("budget.max_episodes=2", f"timing={timing}"), tmp_path)
+    assert seen["stored"] == stored
+
+
+def test_non_finite_novelty_stops_with_where_and_when_after_a_checkpoint(tiny_cfg, tmp_path, monkeypatch):
+    monkeypatch.setattr(AutoEncoder, "novelty", lambda self, obs: torch.full((*obs.shape[:-1], 1), float("nan")))
+    with pytest.raises(NonFiniteError, match=r"non-finite intrinsic reward at frame 16 \(update 1\).*last.pt"):
+        train(tiny_cfg("budget.max_episodes=5"), tmp_path)
+    assert load_checkpoint(tmp_path / "last.pt")["progress"]["stop_reason"] == "non_finite"
+    assert json.loads((tmp_path / "summary.json").read_text())["stop_reason"] == "non_finite"
+
+
+def _chain_config(**overrides):
+    settings = {
+        "env": "gym", "env.id": "ChainTest-v0", "env.threshold": 0.5, "reward": "intrinsic", "seed": 0,
+        "agent.hidden": "[32]", "novelty.hidden": "[16]", "buffer.batch_size": 32, "buffer.size": 5000,
+        "agent.lr": 1e-3, "novelty.lr": 1e-3, "exploration.init_temperature": 0.2,
+        "exploration.min_temperature": 0.05, "budget.max_episodes": 60, "logger.progress": "false",
+        "logger.backend": "none", **overrides,
+    }
+    return make_config(*(f"{key}={value}" for key, value in settings.items()))
+
+
+def test_intrinsic_dqn_reaches_states_a_random_policy_does_not(tmp_path):
+    """On a 30-state sparse chain, novelty alone drives the agent to the far end; chance does not."""
+    # An untrained policy: uniform actions (huge temperature), and no update ever (batch > budget).
+    uniform = _chain_config(**{"exploration.init_temperature": 1e6, "exploration.min_temperature": 1e6,
+                               "buffer.batch_size": 5000})
+    assert not train(uniform, tmp_path / "uniform")["solved"]
+    summary = train(_chain_config(), tmp_path / "novelty")
+    assert summary["solved"], summary
