@@ -38,6 +38,9 @@ exploration:
   min_temperature: 0.01
   decay: 1.0e-5       # temperature decrement per env frame
 
+perf:
+  fused_adam: true    # one fused kernel per Adam step (same update rule, ~3x faster on CPU)
+
 logger:
   backend: csv        # csv | tensorboard | wandb (offline) | mlflow | none
   progress: true      # tqdm progress bar

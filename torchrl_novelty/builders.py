@@ -111,7 +111,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         policy=TensorDictSequential(actor, exploration),
         dqn_loss=dqn_loss,
         target_updater=SoftUpdate(dqn_loss, tau=cfg.agent.tau),
-        dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr),
+        dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr, fused=cfg.perf.fused_adam),
         buffer=buffer,
         threshold=env_threshold(env_id, cfg.env.threshold),
     )
@@ -120,7 +120,9 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
             buffer.append_transform(novelty)
         parts.novelty = novelty
         parts.novelty_loss = NoveltyLoss(novelty.detector)
-        parts.novelty_optimizer = torch.optim.Adam(novelty.detector.parameters(), lr=cfg.novelty.lr)
+        parts.novelty_optimizer = torch.optim.Adam(
+            novelty.detector.parameters(), lr=cfg.novelty.lr, fused=cfg.perf.fused_adam
+        )
     return parts
 
 

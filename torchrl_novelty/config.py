@@ -99,6 +99,8 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "novelty.max_reward", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "timing.name", lambda v: v in TIMINGS, f"one of {', '.join(TIMINGS)}")
 
+    _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
+
     backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
     package = LOGGERS[backend]
     if package is not None and importlib.util.find_spec(package) is None:
