@@ -1,0 +1,97 @@
+"""Runs the paper's protocol on our code and writes the tables (issue: reproduce Table 3/4).
+
+Each run is ``python run.py env=E reward=R timing=T seed=S`` in its own dir
+``benchmarks/results/runs/<env>-<reward>-<timing>/seed<S>``. Runs that finished are
+skipped and interrupted ones resumed, so the results accumulate across sessions;
+``--jobs`` runs go in parallel (one torch thread each). At the end (and with
+``--report-only``) the report is rebuilt from every run dir found.
+
+Examples:
+    python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
+    python benchmarks/reproduce.py --report-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import logging
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "benchmarks" / "results" / "runs"
+TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
+
+log = logging.getLogger("reproduce")
+
+
+def _seeds(text: str) -> list[int]:
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, _, last = part.partition("-")
+        seeds += list(range(int(first), int(last or first) + 1))
+    return seeds
+
+
+def _status(run_dir: Path) -> str:
+    summary = run_dir / "summary.json"
+    if summary.is_file() and json.loads(summary.read_text())["stop_reason"] != "interrupted":
+        return "done"
+    if (run_dir / "last.pt").is_file() and (run_dir / "buffer").is_dir():
+        return "resumable"
+    return "new"
+
+
+def _run(env: str, reward: str, timing: str, seed: int, extra: list[str]) -> str:
+    run_dir = RUNS / f"{env}-{reward}-{timing}" / f"seed{seed}"
+    status = _status(run_dir)
+    if status == "done":
+        return f"{run_dir.relative_to(ROOT)}: already done"
+    if status == "resumable":
+        args = [f"resume={run_dir}"]
+    else:
+        args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"seed={seed}", "logger.progress=false",
+                "logger.backend=none", *extra]
+    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
+    environment = {**os.environ, "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(command, cwd=ROOT, env=environment, capture_output=True, text=True)
+    if result.returncode != 0:
+        return f"{run_dir.relative_to(ROOT)}: FAILED ({result.stderr.strip().splitlines()[-1:]})"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    return (f"{run_dir.relative_to(ROOT)}: {summary['stop_reason']} after {summary['episodes']} episodes, "
+            f"{summary['frames']} frames, {summary['wall_time']:.0f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", nargs="+", default=["mountaincar", "acrobot"])
+    parser.add_argument("--reward", nargs="+", default=["intrinsic"])
+    parser.add_argument("--timing", nargs="+", default=["update", "stored"])
+    parser.add_argument("--seeds", default="0-19", help="e.g. 0-19 or 0,3,5-7")
+    parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
+    parser.add_argument("--evaluate", type=int, default=100, help="greedy episodes per winner in the report")
+    parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("extra", nargs="*", help="more run.py overrides, e.g. agent.loss_function=logcosh")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if not args.report_only:
+        cells = list(itertools.product(args.env, args.reward, args.timing, _seeds(args.seeds)))
+        # seeds outermost: every cell gets its first seeds before any cell gets many
+        cells.sort(key=lambda cell: (cell[3], cell[0], cell[1], cell[2]))
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            for future in as_completed([pool.submit(_run, *cell, args.extra) for cell in cells]):
+                log.info(future.result())
+    from torchrl_novelty.report import write_report
+
+    write_report([RUNS], TABLES, evaluate_episodes=args.evaluate)
+    log.info("wrote %s", TABLES.relative_to(ROOT))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

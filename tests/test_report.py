@@ -1,0 +1,53 @@
+import json
+
+import pytest
+
+from torchrl_novelty.report import collect_runs, main, wilson_interval, write_report
+
+
+def _run_dir(root, name, env="MountainCar-v0", timing="update", seed=0, summary=None):
+    path = root / name
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(
+        f"seed: {seed}\nenv:\n  id: {env}\nreward:\n  mode: intrinsic\ntiming:\n  name: {timing}\n"
+    )
+    if summary is not None:
+        (path / "summary.json").write_text(json.dumps(summary))
+    return path
+
+
+def _summary(solved, episodes, frames, score=None, stop=None):
+    return {"solved": solved, "stop_reason": stop or ("solved" if solved else "max_episodes"),
+            "episodes": episodes, "frames": frames, "winning_score": score, "wall_time": 10.0}
+
+
+def test_wilson_interval_matches_the_formula():
+    low, high = wilson_interval(8, 10)
+    assert low == pytest.approx(0.4902, abs=1e-4) and high == pytest.approx(0.9433, abs=1e-4)
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+
+
+def test_report_counts_success_and_lists_unfinished_runs(tmp_path):
+    _run_dir(tmp_path, "a", seed=0, summary=_summary(True, 100, 10_000, -100.0))
+    _run_dir(tmp_path, "b", seed=1, summary=_summary(True, 300, 30_000, -90.0))
+    _run_dir(tmp_path, "c", seed=2, summary=_summary(False, 2000, 400_000))
+    _run_dir(tmp_path, "d", seed=3, summary=_summary(False, 5, 500, stop="interrupted"))
+    _run_dir(tmp_path, "e", seed=4)
+    _run_dir(tmp_path, "f", env="Acrobot-v1", seed=0, summary=_summary(True, 10, 1000, -80.0))
+    assert len(collect_runs([tmp_path])) == 6
+    text = write_report([tmp_path], tmp_path / "out.md")
+    assert (tmp_path / "out.md").read_text() == text
+    row = next(line for line in text.splitlines() if line.startswith("| MountainCar-v0"))
+    low, high = wilson_interval(2, 3)
+    assert f"2/3 = 67% [{100 * low:.0f}, {100 * high:.0f}]" in row
+    assert "98%" in row  # the paper's update-timing success rate
+    assert "-95.00 ± 5.00" in row  # winning score over solved runs
+    assert "200 [150, 250]" in row  # episodes to solve: median [IQR]
+    assert "`" + str(tmp_path / "d") + "`: interrupted" in text
+    assert "`" + str(tmp_path / "e") + "`: no summary.json: running or died" in text
+    assert "| Acrobot-v1 | intrinsic | update | 1/1 = 100%" in text
+
+
+def test_report_command_rejects_a_missing_dir(tmp_path, capsys):
+    assert main([str(tmp_path / "nope")]) == 1
+    assert "not a directory" in capsys.readouterr().err

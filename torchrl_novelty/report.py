@@ -1,0 +1,193 @@
+"""Aggregates run dirs into the paper's Table 3/4: ``python -m torchrl_novelty.report DIR [DIR ...]``.
+
+A run dir is any directory holding the ``config.yaml`` a run writes when it
+starts. Runs are grouped by (env, reward, timing); a group's table row gives the
+success rate with a 95% Wilson interval, episodes and frames to solve (median and
+IQR), the winning score (mean ± std over solved runs, as the paper reports it),
+the wall time, and optionally a greedy evaluation of every winner. Runs without
+a ``summary.json`` are listed as running or died; the report works on partial sweeps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+__all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
+
+#: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
+PAPER = {
+    "MountainCar-v0": (-110, "-96.684 ± 7.028", 61, 98),
+    "Acrobot-v1": (-100, "-86.12 ± 4.604", 100, 100),
+    "CartPole-v1": (475, "499.483 ± 3.05", 75, 60),
+    "LunarLander-v3": (200, "234.881 ± 33.86", 11, 14),
+}
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95% for ``z=1.96``).
+
+    Examples:
+        >>> [round(x, 3) for x in wilson_interval(8, 10)]
+        [0.49, 0.943]
+        >>> wilson_interval(0, 0)
+        (0.0, 1.0)
+    """
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denominator = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denominator
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass
+class RunRecord:
+    """What the report needs of one run dir."""
+
+    path: Path
+    env: str
+    reward: str
+    timing: str
+    seed: int
+    summary: dict[str, Any] | None = None
+    evaluation: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def finished(self) -> bool:
+        return self.summary is not None and self.summary["stop_reason"] in ("solved", "max_episodes", "max_frames")
+
+
+def collect_runs(roots: list[Path]) -> list[RunRecord]:
+    """Every run dir under ``roots`` (found by its ``config.yaml``)."""
+    records = []
+    for root in roots:
+        for config_path in sorted(Path(root).rglob("config.yaml")):
+            if config_path.parent.name == ".hydra":
+                continue
+            cfg = OmegaConf.load(config_path)
+            summary_path = config_path.parent / "summary.json"
+            records.append(RunRecord(
+                path=config_path.parent, env=cfg.env.id, reward=cfg.reward.mode,
+                timing=cfg.timing.name, seed=cfg.seed,
+                summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
+            ))
+    return records
+
+
+def _evaluation(record: RunRecord, episodes: int) -> dict[str, Any] | None:
+    """Greedy evaluation of the run's winner, cached in ``eval.json`` next to it."""
+    if episodes <= 0 or not (record.path / "winner.pt").is_file():
+        cached = record.path / "eval.json"
+        return json.loads(cached.read_text()) if cached.is_file() else None
+    cached = record.path / "eval.json"
+    if cached.is_file():
+        result = json.loads(cached.read_text())
+        if result["episodes"] >= episodes:
+            return result
+    from torchrl_novelty.evaluate import evaluate
+
+    result = evaluate(record.path / "winner.pt", episodes=episodes)
+    cached.write_text(json.dumps({k: v for k, v in result.items() if k != "returns"}) + "\n")
+    return result
+
+
+def _median_iqr(values: list[float]) -> str:
+    if not values:
+        return "–"
+    if len(values) == 1:
+        return f"{values[0]:.0f}"
+    q1, q2, q3 = statistics.quantiles(values, n=4, method="inclusive")
+    return f"{q2:.0f} [{q1:.0f}, {q3:.0f}]"
+
+
+def _mean_std(values: list[float], digits: int = 2) -> str:
+    if not values:
+        return "–"
+    std = statistics.pstdev(values) if len(values) > 1 else 0.0
+    return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
+
+
+def _group_row(env: str, reward: str, timing: str, runs: list[RunRecord], episodes: int) -> str:
+    finished = [r for r in runs if r.finished]
+    solved = [r for r in finished if r.summary["solved"]]
+    low, high = wilson_interval(len(solved), len(finished))
+    rate = f"{len(solved)}/{len(finished)} = {100 * len(solved) / len(finished):.0f}% [{100 * low:.0f}, {100 * high:.0f}]" \
+        if finished else "–"
+    evaluations = [e for e in (_evaluation(r, episodes) for r in solved) if e is not None]
+    greedy = "–"
+    if evaluations:
+        above = sum(e["above_threshold"] for e in evaluations)
+        greedy = f"{_mean_std([e['mean'] for e in evaluations], 1)}; {above}/{len(evaluations)} above"
+    paper = PAPER.get(env)
+    paper_rate = "–" if paper is None or reward != "intrinsic" else f"{paper[2] if timing == 'stored' else paper[3]}%"
+    paper_score = "–" if paper is None or reward != "intrinsic" else paper[1]
+    return " | ".join([
+        f"| {env}", reward, timing, rate, paper_rate,
+        _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
+        _median_iqr([r.summary["episodes"] for r in solved]),
+        _median_iqr([r.summary["frames"] for r in solved]),
+        _median_iqr([r.summary["wall_time"] for r in finished]),
+        greedy + " |",
+    ])
+
+
+def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0) -> str:
+    """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given."""
+    records = collect_runs(roots)
+    groups: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
+    for record in records:
+        groups[(record.env, record.reward, record.timing)].append(record)
+    lines = [
+        "# Reproduction of Table 3 and Table 4 on torchrl_novelty",
+        "",
+        "Success: a run succeeds at its first training episode whose extrinsic return is above the",
+        "threshold, within 2000 episodes (the paper's protocol). Rate with a 95% Wilson interval;",
+        "score: the winning episode's return, mean ± std over solved runs; episodes, frames and wall",
+        "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
+        "averages) and how many winners average above the threshold.",
+        "",
+        "| env | reward | timing | success (ours) | success (paper) | score (ours) | score (paper) "
+        "| episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (env, reward, timing), runs in sorted(groups.items()):
+        lines.append(_group_row(env, reward, timing, runs, evaluate_episodes))
+    unfinished = [r for r in records if not r.finished]
+    if unfinished:
+        lines += ["", "Runs not finished (running, interrupted or died; not counted above):", ""]
+        for record in unfinished:
+            state = record.summary["stop_reason"] if record.summary else "no summary.json: running or died"
+            lines.append(f"- `{record.path}`: {state}")
+    text = "\n".join(lines) + "\n"
+    if out is not None:
+        Path(out).write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.report", description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or directories holding them (a multirun dir)")
+    parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
+    parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")
+    args = parser.parse_args(argv)
+    missing = [d for d in args.dirs if not d.is_dir()]
+    if missing:
+        sys.stderr.write(f"error: not a directory: {missing[0]}\n")
+        return 1
+    sys.stdout.write(write_report(args.dirs, args.out, args.evaluate))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
