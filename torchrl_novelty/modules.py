@@ -184,6 +184,8 @@ class DuelingQValueActor(TensorDictSequential):
             )
         )
         super().__init__(*modules)
+        # The loss needs the Q-values only: it runs this module, not the whole actor.
+        self.q_network = modules[0]
         self.action_space = "one-hot" if isinstance(action_spec, OneHot) else "categorical"
         self.n_actions = n_actions
         self.num_heads = num_heads

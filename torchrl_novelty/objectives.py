@@ -57,8 +57,10 @@ class DualRewardDQNLoss(LossModule):
     follows it through :class:`~torchrl.objectives.SoftUpdate` (or ``HardUpdate``).
 
     Args:
-        value_network: a :class:`~torchrl_novelty.modules.DuelingQValueActor` (or any
-            TensorDictModule writing ``action_value``, and both heads in ``dual`` mode).
+        value_network: a :class:`~torchrl_novelty.modules.DuelingQValueActor` (the loss runs
+            its ``q_network``, sharing its parameters), or any TensorDictModule writing
+            ``action_value`` (both heads under :data:`~torchrl_novelty.modules.HEAD_KEYS`
+            in ``dual`` mode).
         mode: one of :data:`REWARD_MODES`.
 
     Keyword Args:
@@ -179,7 +181,8 @@ class DualRewardDQNLoss(LossModule):
         self.loss_function = loss_function
         self.intrinsic_episodic = bool(intrinsic_episodic)
         self.action_space = action_space
-        self.convert_to_functional(value_network, "value_network", create_target_params=True)
+        q_network = getattr(value_network, "q_network", value_network)
+        self.convert_to_functional(q_network, "value_network", create_target_params=True)
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass

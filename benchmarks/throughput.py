@@ -1,0 +1,162 @@
+"""Frames/s of our training loop at the paper's settings, beside a plain-PyTorch loop and SB3.
+
+Every measurement runs in a fresh subprocess with the given torch thread count,
+for ``--frames`` env frames (the first 256 fill the buffer, then one detector
+step and one Q step per frame at batch 256), and the three implementations are
+interleaved repeat by repeat so machine noise hits them alike. Reported: the
+median over ``--repeats``, the ratios, the FLOPs of one frame's updates, the
+achieved GFLOP/s against a 256x512x256 matmul measured in the same run, and each
+run's peak RSS (buffer capacity 1e6). Results go to ``benchmarks/results/throughput.md``.
+
+Example:
+    python benchmarks/throughput.py --frames 1280 --repeats 3 --threads 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "throughput.md"
+ENVS = {"CartPole-v1": "cartpole", "Acrobot-v1": "acrobot", "MountainCar-v0": "mountaincar",
+        "LunarLander-v3": "lunarlander"}
+SIZES = {"CartPole-v1": (4, 2), "Acrobot-v1": (6, 3), "MountainCar-v0": (2, 3), "LunarLander-v3": (8, 4)}
+
+CHILD = r"""
+import json, resource, sys, tempfile, torch
+torch.set_num_threads({threads})
+impl, env_id, env_name, frames, intrinsic = {args!r}
+if impl == "ours":
+    from hydra import compose, initialize_config_dir
+    from torchrl_novelty.train import train
+    overrides = [f"env={{env_name}}", "reward=" + ("intrinsic" if intrinsic else "extrinsic"),
+                 f"budget.max_frames={{frames}}", "logger.progress=false", "logger.backend=none",
+                 "logger.checkpoint_every=0", "threads={threads}"]
+    with initialize_config_dir(config_dir={conf!r}, version_base=None):
+        cfg = compose(config_name="config", overrides=overrides)
+    summary = train(cfg, tempfile.mkdtemp())
+    fps = summary["frames"] / summary["wall_time"]
+elif impl == "plain":
+    sys.path.insert(0, {bench!r})
+    from plain_dqn import run
+    fps = run(env_id, frames, intrinsic=intrinsic)["fps"]
+else:
+    import time, gymnasium as gym
+    from stable_baselines3 import DQN
+    model = DQN("MlpPolicy", gym.make(env_id), learning_rate=3e-4, buffer_size=1_000_000, learning_starts=256,
+                batch_size=256, tau=0.01, gamma=0.99, train_freq=1, gradient_steps=1, target_update_interval=1,
+                max_grad_norm=1.0, policy_kwargs=dict(net_arch=[512, 256]), seed=0, device="cpu")
+    start = time.perf_counter()
+    model.learn(total_timesteps=frames)
+    fps = frames / (time.perf_counter() - start)
+print(json.dumps({{"fps": fps, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+"""
+
+
+def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int) -> dict:
+    code = CHILD.format(threads=threads, args=(impl, env_id, ENVS[env_id], frames, intrinsic),
+                        conf=str(ROOT / "conf"), bench=str(ROOT / "benchmarks"))
+    environment = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONWARNINGS": "ignore"}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, cwd=ROOT)
+    if result.returncode != 0:
+        raise RuntimeError(f"{impl} {env_id} failed:\n{result.stderr[-2000:]}")
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def update_flops(n_obs: int, n_actions: int, intrinsic: bool, batch: int = 256) -> float:
+    """FLOPs of one frame at the paper's settings (linear layers only: 2 FLOPs per MAC)."""
+    def macs(sizes):
+        return sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
+    q = macs((n_obs, 512, 256)) + 256 * (n_actions + 1)
+    ls = max(1, n_obs // 2)
+    ae = macs((n_obs, 128, 64, 32, 16, ls, 16, 32, 64, 128, n_obs))
+    flops = 2 * batch * q * (1 + 1 + 2)  # target forward on s', online forward on s, backward (2x forward)
+    flops += 2 * q  # the acting forward pass, one observation
+    if intrinsic:
+        flops += 2 * batch * ae * (1 + 1 + 2)  # reward on s', forward on s, backward
+        flops += 2 * ae  # the env's measuring copy, one observation
+    return flops
+
+
+def matmul_gflops(threads: int) -> float:
+    import torch
+
+    torch.set_num_threads(threads)
+    a, w = torch.randn(256, 512), torch.randn(256, 512)
+    for _ in range(50):
+        torch.nn.functional.linear(a, w)
+    start, n = time.perf_counter(), 500
+    for _ in range(n):
+        torch.nn.functional.linear(a, w)
+    return 2 * 256 * 512 * 256 * n / (time.perf_counter() - start) / 1e9
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=1280)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1])
+    parser.add_argument("--envs", nargs="+", default=list(ENVS))
+    parser.add_argument("--no-sb3", action="store_true")
+    args = parser.parse_args()
+    import torch
+
+    lines = [
+        "# Training throughput at the paper's settings",
+        "",
+        f"Command: `python benchmarks/throughput.py --frames {args.frames} --repeats {args.repeats} "
+        f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}`",
+        f"Machine: {platform.processor() or platform.machine()}, {_cpu_model()}; torch {torch.__version__}, "
+        f"python {platform.python_version()}.",
+        f"Each number: median of {args.repeats} runs of {args.frames} frames (256 warm-up frames without updates "
+        "included), each run a fresh process; implementations interleaved. SB3 runs DQN (no dueling, "
+        "epsilon-greedy, no novelty) on the extrinsic reward only.",
+        "",
+    ]
+    for threads in args.threads:
+        gflops = matmul_gflops(threads)
+        lines += [f"## {threads} torch thread(s); fp32 256x512x256 matmul: {gflops:.1f} GFLOP/s", "",
+                  "| env | reward | ours fps | plain fps | ours/plain | SB3 fps | ours/SB3 | MFLOP/frame "
+                  "| ours GFLOP/s | peak RSS ours / plain MB |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for env_id in args.envs:
+            for intrinsic in (True, False):
+                impls = ["ours", "plain"] + ([] if args.no_sb3 or intrinsic else ["sb3"])
+                runs = {impl: [] for impl in impls}
+                for _ in range(args.repeats):
+                    for impl in impls:
+                        runs[impl].append(measure(impl, env_id, args.frames, intrinsic, threads))
+                fps = {impl: statistics.median(r["fps"] for r in rs) for impl, rs in runs.items()}
+                rss = {impl: max(r["rss_mb"] for r in rs) for impl, rs in runs.items()}
+                flops = update_flops(*SIZES[env_id], intrinsic)
+                sb3 = f"{fps['sb3']:.1f} | {fps['ours'] / fps['sb3']:.2f}" if "sb3" in fps else "– | –"
+                row = (f"| {env_id} | {'intrinsic' if intrinsic else 'extrinsic'} | {fps['ours']:.1f} | "
+                       f"{fps['plain']:.1f} | {fps['ours'] / fps['plain']:.2f} | {sb3} | {flops / 1e6:.0f} | "
+                       f"{flops * fps['ours'] / 1e9:.1f} | {rss['ours']:.0f} / {rss['plain']:.0f} |")
+                print(row, flush=True)
+                lines.append(row)
+        lines.append("")
+    OUT.write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT.relative_to(ROOT)}")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores"
+
+
+if __name__ == "__main__":
+    main()
