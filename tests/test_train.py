@@ -72,6 +72,12 @@ def test_evaluate_plays_the_winner_greedily(tmp_path):
     assert evaluate(tmp_path, episodes=3)["returns"] == result["returns"]  # greedy and seeded
 
 
+def test_evaluate_reads_the_online_network_of_last_pt(tiny_cfg, tmp_path):
+    train(tiny_cfg("budget.max_episodes=2"), tmp_path)
+    result = evaluate(tmp_path / "last.pt", episodes=2)
+    assert result["checkpoint"].endswith("last.pt") and len(result["returns"]) == 2
+
+
 def test_evaluate_rejects_bad_episode_counts(tmp_path):
     with pytest.raises(ValueError, match="episodes must be an integer >= 1; got 0"):
         evaluate(tmp_path, episodes=0)
@@ -120,3 +126,15 @@ def test_intrinsic_dqn_reaches_states_a_random_policy_does_not(tmp_path):
     assert not train(uniform, tmp_path / "uniform")["solved"]
     summary = train(_chain_config(), tmp_path / "novelty")
     assert summary["solved"], summary
+
+
+def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_path):
+    from torchrl_novelty.checkpoint import CheckpointError, save_checkpoint
+
+    train(tiny_cfg("budget.max_episodes=1"), tmp_path)
+    last = load_checkpoint(tmp_path / "last.pt")
+    last["progress"]["stop_reason"] = "interrupted"
+    last["state"]["dqn_loss"] = {"foreign.weight": torch.zeros(1)}
+    save_checkpoint(tmp_path / "last.pt", last)
+    with pytest.raises(CheckpointError, match="does not fit the model its config builds"):
+        train(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored")

@@ -53,7 +53,7 @@ def evaluate(path: str | Path, episodes: int = 100, seed: int | None = None) -> 
     else:
         prefix = "value_network_params."
         params = {k[len(prefix):]: v for k, v in checkpoint["state"]["dqn_loss"].items() if k.startswith(prefix)}
-        actor.load_state_dict(params)
+        actor.q_network.load_state_dict(params)
     returns = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):

@@ -26,7 +26,7 @@ from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from torchrl_novelty.config import ConfigError, validate
 from torchrl_novelty.metrics import MetricsWriter
 from torchrl_novelty.signals import StopRequest
@@ -98,6 +98,20 @@ def _finished_episodes(batch: TensorDictBase, frames_before: int) -> list[dict[s
     return rows
 
 
+def _winning_and_other_states(
+    parts: Components, frames_end: int, length: int, seed: int, n_other: int = 2000
+) -> dict[str, torch.Tensor]:
+    """The winning episode's observations and a sample of those seen before it (for latent plots)."""
+    capacity = parts.buffer.storage.max_size  # frame k was written at k % capacity
+    winning = torch.arange(frames_end - length, frames_end) % capacity
+    first_kept = max(0, frames_end - capacity)
+    n_before = frames_end - length - first_kept
+    generator = torch.Generator().manual_seed(seed)
+    other = (first_kept + torch.randperm(n_before, generator=generator)[:n_other]) % capacity
+    observations = parts.buffer.storage[torch.cat([winning, other])]["observation"]
+    return {"winning": observations[:length].clone(), "other": observations[length:].clone()}
+
+
 def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
 
@@ -153,7 +167,13 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     collector = Collector(parts.env, parts.policy, frames_per_batch=cfg.collector.frames_per_batch,
                           total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
     if checkpoint:
-        load_components_state(parts, checkpoint["state"])
+        try:
+            load_components_state(parts, checkpoint["state"])
+        except (RuntimeError, KeyError) as err:
+            raise CheckpointError(
+                f"{run_dir / 'last.pt'} does not fit the model its config builds "
+                f"(written by another version?): {str(err).strip().splitlines()[0]}"
+            ) from None
         parts.buffer.loads(str(run_dir / "buffer"))
         torch.set_rng_state(checkpoint["rng"]["torch"])
         random.setstate(checkpoint["rng"]["python"])
@@ -225,6 +245,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                             "frames": row["frames"], "score": row["score"],
                             "actor": parts.actor.state_dict(),
                             "novelty": parts.novelty.state_dict() if parts.novelty else None,
+                            "states": _winning_and_other_states(parts, row["frames"], row["length"], cfg.seed),
                         })
                         break
                     if progress.episode >= cfg.budget.max_episodes:

@@ -1,0 +1,131 @@
+"""Figures of a run: ``python -m torchrl_novelty.plots RUN_DIR [--out DIR]``.
+
+- ``scores.png``: the extrinsic and intrinsic score per episode, each min-max
+  normalised to [0, 1] (the paper's Figures 2/4/6/8);
+- ``latent.png``: the detector's latent codes of the winning episode's states and
+  of states seen before it (Figures 3/5/7/9). With more than two latent dims both
+  sets go through **one** t-SNE fit, so their positions are comparable (the
+  authors fitted the sets separately); two dims are drawn as they are, one dim
+  as a strip.
+
+Needs the ``[plots]`` extra (matplotlib, scikit-learn).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.metrics import read_metrics
+
+__all__ = ["plot_scores", "plot_latent", "latent_embedding", "main"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _normalise(values: np.ndarray) -> np.ndarray:
+    span = values.max() - values.min()
+    return np.zeros_like(values) if span == 0 else (values - values.min()) / span
+
+
+def plot_scores(run_dir: str | Path, out: str | Path) -> Path:
+    """Draws the normalised extrinsic and intrinsic score per episode of ``run_dir``."""
+    rows = read_metrics(Path(run_dir) / "metrics.csv")
+    if not rows:
+        raise ValueError(f"{run_dir}/metrics.csv has no episodes yet")
+    episodes = np.array([int(r["episode"]) for r in rows])
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(episodes, _normalise(np.array([float(r["score"]) for r in rows])), label="extrinsic score")
+    if rows[0]["intrinsic_score"] != "":
+        ax.plot(episodes, _normalise(np.array([float(r["intrinsic_score"]) for r in rows])),
+                label="intrinsic score", alpha=0.8)
+    cfg = OmegaConf.load(Path(run_dir) / "config.yaml")
+    ax.set(xlabel="episode", ylabel="normalised score", title=f"{cfg.env.id}, reward={cfg.reward.mode}, "
+           f"timing={cfg.timing.name}, seed={cfg.seed}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return Path(out)
+
+
+def latent_embedding(codes: np.ndarray, seed: int = 0) -> np.ndarray:
+    """2-D positions of latent codes: t-SNE (one joint fit) above 2 dims, as-is at 2, a strip at 1.
+
+    Examples:
+        >>> latent_embedding(np.array([[0.5], [2.0]])).tolist()
+        [[0.5, 1.0], [2.0, 1.0]]
+    """
+    if codes.shape[1] == 1:
+        return np.column_stack([codes[:, 0], np.ones(len(codes))])
+    if codes.shape[1] == 2:
+        return codes
+    from sklearn.manifold import TSNE
+
+    perplexity = min(30.0, max(2.0, (len(codes) - 1) / 3))
+    return TSNE(n_components=2, perplexity=perplexity, random_state=seed, init="pca").fit_transform(codes)
+
+
+def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
+    """Draws the latent codes of the winning episode's states against earlier states."""
+    from torchrl_novelty.builders import make_detector
+
+    winner = load_checkpoint(Path(run_dir) / "winner.pt")
+    if winner.get("novelty") is None or "states" not in winner:
+        raise ValueError(f"{run_dir}/winner.pt holds no detector or no states to plot")
+    cfg = OmegaConf.create(winner["config"])
+    states = winner["states"]
+    detector = make_detector(cfg, states["winning"].shape[-1])
+    prefix = "detector."
+    detector.load_state_dict({k[len(prefix):]: v for k, v in winner["novelty"].items() if k.startswith(prefix)})
+    with torch.no_grad():
+        codes = detector.encode(torch.cat([states["other"], states["winning"]])).numpy()
+    points = latent_embedding(codes, seed=cfg.seed)
+    n_other = len(states["other"])
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.scatter(*points[:n_other].T, s=4, alpha=0.4, label="states before the winning episode")
+    ax.scatter(*points[n_other:].T, s=6, alpha=0.8, label="winning episode")
+    method = {1: "latent code (1-D strip)", 2: "latent code"}.get(codes.shape[1], "joint t-SNE of latent codes")
+    ax.set(title=f"{cfg.env.id}: {method}")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return Path(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.plots", description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, default=None, help="directory for the PNGs (default: the run dir)")
+    args = parser.parse_args(argv)
+    out = args.out or args.run_dir
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        written = [plot_scores(args.run_dir, out / "scores.png")]
+        if (args.run_dir / "winner.pt").is_file():
+            written.append(plot_latent(args.run_dir, out / "latent.png"))
+    except (FileNotFoundError, ValueError) as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 1
+    sys.stdout.write("".join(f"wrote {path}\n" for path in written))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
