@@ -25,6 +25,7 @@ log = logging.getLogger("run")
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> None:
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     try:
         summary = train(cfg, HydraConfig.get().runtime.output_dir)
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
