@@ -164,8 +164,10 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
     _seed(cfg.seed)
     parts = build(cfg, first_episode=progress.episode)
+    # The batch is copied into the buffer at once, so the collector may reuse one tensordict.
     collector = Collector(parts.env, parts.policy, frames_per_batch=cfg.collector.frames_per_batch,
-                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
+                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False,
+                          track_traj_ids=False, return_same_td=True)
     if checkpoint:
         try:
             load_components_state(parts, checkpoint["state"])
