@@ -24,7 +24,8 @@ log = logging.getLogger("run")
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float:
+    """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers."""
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     try:
         summary = train(cfg, HydraConfig.get().runtime.output_dir)
@@ -32,6 +33,7 @@ def main(cfg: DictConfig) -> None:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(1)
     log.info("%s", summary)
+    return -float(summary["episodes"] if summary["solved"] else cfg.budget.max_episodes + 1)
 
 
 if __name__ == "__main__":

@@ -115,3 +115,12 @@ def test_update_timing_keeps_a_frozen_measuring_copy_in_the_env():
     assert int(parts.novelty.count) == before  # collection does not move the stats in this timing
     parts.novelty(TensorDict({("next", "observation"): torch.zeros(3, 4)}, batch_size=[3]))
     assert int(in_env.count) == before + 3  # ... but they are shared
+
+
+def test_logger_backend_without_its_package_says_what_to_install(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "tensorboard" else real(name, *a))
+    with pytest.raises(ConfigError, match="logger.backend=tensorboard needs the tensorboard package: pip install tensorboard"):
+        validate(make_config("logger.backend=tensorboard"))

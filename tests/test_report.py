@@ -45,9 +45,21 @@ def test_report_counts_success_and_lists_unfinished_runs(tmp_path):
     assert "200 [150, 250]" in row  # episodes to solve: median [IQR]
     assert "`" + str(tmp_path / "d") + "`: interrupted" in text
     assert "`" + str(tmp_path / "e") + "`: no summary.json: running or died" in text
-    assert "| Acrobot-v1 | intrinsic | update | 1/1 = 100%" in text
+    assert "| Acrobot-v1 | intrinsic | update | – | 1/1 = 100%" in text
 
 
 def test_report_command_rejects_a_missing_dir(tmp_path, capsys):
     assert main([str(tmp_path / "nope")]) == 1
     assert "not a directory" in capsys.readouterr().err
+
+
+def test_runs_split_by_the_overrides_that_differ(tmp_path):
+    for name, lr, seed, solved in [("a", "1e-3", 0, True), ("b", "1e-3", 1, False), ("c", "3e-4", 0, True)]:
+        path = _run_dir(tmp_path, name, seed=seed, summary=_summary(solved, 10, 100, -100.0 if solved else None))
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(
+            f"- env=mountaincar\n- agent.lr={lr}\n- seed={seed}\n- logger.progress=false\n"
+        )
+    text = write_report([tmp_path], None)
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=1e-3 | 1/2 = 50%" in text
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=3e-4 | 1/1 = 100%" in text

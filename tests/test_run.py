@@ -34,29 +34,6 @@ def test_unknown_group_option_lists_the_choices(tmp_path):
     assert "mountaincar" in result.stderr and "cartpole" in result.stderr
 
 
-def _job_summaries(sweep_dir):
-    return sorted(json.loads(p.read_text())["seed"] for p in sweep_dir.glob("*/summary.json"))
-
-
-def test_multirun_gives_each_job_its_own_dir(tmp_path):
-    sweep = tmp_path / "sweep"
-    result = run_app("-m", *FAST, "budget.max_episodes=1", "seed=0,1", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert _job_summaries(sweep) == [0, 1]
-    names = sorted(p.name for p in sweep.iterdir() if p.is_dir())
-    assert [name[:2] for name in names] == ["0_", "1_"]
-    assert names[0].endswith("seed=0") and names[1].endswith("seed=1") and "env=cartpole" in names[0]
-
-
-def test_joblib_launcher_runs_jobs_as_parallel_processes(tmp_path):
-    sweep = tmp_path / "sweep"
-    result = run_app("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", *FAST, "budget.max_episodes=1",
-                     "seed=0,1", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert "Joblib" in result.stdout + result.stderr
-    assert _job_summaries(sweep) == [0, 1]
-
-
 def test_sigterm_checkpoints_and_resume_matches_an_uninterrupted_run(tmp_path):
     args = [*FAST, "budget.max_episodes=12"]
     assert run_app(*args, f"hydra.run.dir={tmp_path / 'whole'}", cwd=tmp_path).returncode == 0

@@ -1,7 +1,8 @@
 """Aggregates run dirs into the paper's Table 3/4: ``python -m torchrl_novelty.report DIR [DIR ...]``.
 
 A run dir is any directory holding the ``config.yaml`` a run writes when it
-starts. Runs are grouped by (env, reward, timing); a group's table row gives the
+starts. Runs are grouped by env, reward, timing and any other command-line
+override whose value differs between runs (seeds pool); a group's row gives the
 success rate with a 95% Wilson interval, episodes and frames to solve (median and
 IQR), the winning score (mean ± std over solved runs, as the paper reports it),
 the wall time, and optionally a greedy evaluation of every winner. Runs without
@@ -60,6 +61,7 @@ class RunRecord:
     reward: str
     timing: str
     seed: int
+    overrides: dict[str, str] = field(default_factory=dict)
     summary: dict[str, Any] | None = None
     evaluation: dict[str, Any] | None = field(default=None, repr=False)
 
@@ -79,10 +81,29 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
             summary_path = config_path.parent / "summary.json"
             records.append(RunRecord(
                 path=config_path.parent, env=cfg.env.id, reward=cfg.reward.mode,
-                timing=cfg.timing.name, seed=cfg.seed,
+                timing=cfg.timing.name, seed=cfg.seed, overrides=_overrides(config_path.parent),
                 summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
             ))
     return records
+
+
+#: Overrides that never split a group: the grouping columns themselves, and what does not change results.
+_NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads", "device")
+
+
+def _overrides(run_dir: Path) -> dict[str, str]:
+    """The run's command-line overrides (Hydra's ``.hydra/overrides.yaml``), minus non-grouping ones."""
+    path = run_dir / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return {}
+    pairs = (item.split("=", 1) for item in OmegaConf.load(path) if "=" in item)
+    return {key.lstrip("+~"): value for key, value in pairs
+            if key.lstrip("+~") not in _NOT_GROUPING and not key.startswith(("hydra", "logger"))}
+
+
+def _differing(records: list[RunRecord]) -> list[str]:
+    keys = sorted({key for record in records for key in record.overrides})
+    return [key for key in keys if len({record.overrides.get(key) for record in records}) > 1]
 
 
 def _evaluation(record: RunRecord, episodes: int) -> dict[str, Any] | None:
@@ -118,7 +139,7 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
 
 
-def _group_row(env: str, reward: str, timing: str, runs: list[RunRecord], episodes: int) -> str:
+def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRecord], episodes: int) -> str:
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
     low, high = wilson_interval(len(solved), len(finished))
@@ -133,7 +154,7 @@ def _group_row(env: str, reward: str, timing: str, runs: list[RunRecord], episod
     paper_rate = "–" if paper is None or reward != "intrinsic" else f"{paper[2] if timing == 'stored' else paper[3]}%"
     paper_score = "–" if paper is None or reward != "intrinsic" else paper[1]
     return " | ".join([
-        f"| {env}", reward, timing, rate, paper_rate,
+        f"| {env}", reward, timing, extra or "–", rate, paper_rate,
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
         _median_iqr([r.summary["episodes"] for r in solved]),
         _median_iqr([r.summary["frames"] for r in solved]),
@@ -145,9 +166,11 @@ def _group_row(env: str, reward: str, timing: str, runs: list[RunRecord], episod
 def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0) -> str:
     """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given."""
     records = collect_runs(roots)
-    groups: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
+    differing = _differing(records)
+    groups: dict[tuple[str, str, str, str], list[RunRecord]] = defaultdict(list)
     for record in records:
-        groups[(record.env, record.reward, record.timing)].append(record)
+        extra = ", ".join(f"{key}={record.overrides.get(key, '(default)')}" for key in differing)
+        groups[(record.env, record.reward, record.timing, extra)].append(record)
     lines = [
         "# Reproduction of Table 3 and Table 4 on torchrl_novelty",
         "",
@@ -157,12 +180,12 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold.",
         "",
-        "| env | reward | timing | success (ours) | success (paper) | score (ours) | score (paper) "
-        "| episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| env | reward | timing | other overrides | success (ours) | success (paper) | score (ours) "
+        "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (env, reward, timing), runs in sorted(groups.items()):
-        lines.append(_group_row(env, reward, timing, runs, evaluate_episodes))
+    for (env, reward, timing, extra), runs in sorted(groups.items()):
+        lines.append(_group_row(env, reward, timing, extra, runs, evaluate_episodes))
     unfinished = [r for r in records if not r.finished]
     if unfinished:
         lines += ["", "Runs not finished (running, interrupted or died; not counted above):", ""]

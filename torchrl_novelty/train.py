@@ -151,6 +151,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     checkpoint = None
     if cfg.get("resume"):
         cfg, run_dir, checkpoint = _resumed_config(cfg)
+        log.info("resuming %s with the config it was started with (other overrides are ignored)", run_dir)
     validate(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,24 @@
+# @package _global_
+# Optuna search over the knobs the authors tuned with a W&B random sweep (45 combinations):
+#   python run.py -m +search=paper_knobs env=acrobot hydra.sweeper.n_trials=45
+# Each trial returns -(episodes to solve), an unsolved run counting budget.max_episodes + 1,
+# so Optuna maximises success first and speed second.
+defaults:
+  - override /hydra/sweeper: optuna
+
+hydra:
+  sweep:
+    subdir: trial${hydra.job.num}   # the sampled values would make over-long dir names
+  sweeper:
+    direction: maximize
+    n_trials: 45
+    n_jobs: 1
+    sampler:
+      seed: 0
+    params:
+      agent.lr: tag(log, interval(1e-4, 1e-3))
+      buffer.batch_size: choice(64, 128, 256, 512)
+      agent.tau: tag(log, interval(1e-3, 1e-1))
+      exploration.decay: tag(log, interval(1e-6, 1e-4))
+      novelty.latent_size: choice(1, 2, 3, 4)
+      reward.beta: interval(0.1, 2.0)
