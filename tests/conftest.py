@@ -9,8 +9,12 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
+
+# One thread: deterministic numbers, and no spinning threads fighting on a shared 2-core box.
+torch.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
