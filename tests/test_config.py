@@ -124,3 +124,34 @@ def test_logger_backend_without_its_package_says_what_to_install(monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "tensorboard" else real(name, *a))
     with pytest.raises(ConfigError, match="logger.backend=tensorboard needs the tensorboard package: pip install tensorboard"):
         validate(make_config("logger.backend=tensorboard"))
+
+
+@pytest.mark.parametrize("novelty", ["autoencoder", "rnd", "counts"])
+@pytest.mark.parametrize("timing", ["stored", "update"])
+def test_every_detector_trains_and_resumes_in_the_loop(novelty, timing, tmp_path):
+    from torchrl_novelty.checkpoint import load_checkpoint
+    from torchrl_novelty.train import train
+
+    tiny = [o for o in TINY if not o.startswith("novelty.")] + (["novelty.hidden=[16]"] if novelty != "counts" else [])
+    cfg = make_config("env=cartpole", f"novelty={novelty}", f"timing={timing}", *tiny, "budget.max_episodes=3")
+    summary = train(cfg, tmp_path)
+    assert summary["episodes"] == 3 and summary["updates"] > 0
+    state = load_checkpoint(tmp_path / "last.pt")["state"]
+    assert ("novelty_optimizer" in state) == (novelty != "counts")
+    parts = build(cfg)
+    assert type(parts.novelty.detector).__name__ == (
+        "AutoEncoder" if novelty == "autoencoder" else "NormalizedObservations"
+    )
+
+
+def test_counts_detector_counts_one_batch_per_update(tmp_path):
+    from torchrl_novelty.train import train
+
+    tiny = [o for o in TINY if not o.startswith("novelty.")]
+    cfg = make_config("env=cartpole", "novelty=counts", *tiny, "budget.max_episodes=2")
+    summary = train(cfg, tmp_path)
+    parts = build(cfg)
+    from torchrl_novelty.checkpoint import load_checkpoint
+
+    parts.novelty.load_state_dict(load_checkpoint(tmp_path / "last.pt")["state"]["novelty"])
+    assert int(parts.novelty.detector.detector.counts.sum()) == 16 * summary["updates"]

@@ -110,3 +110,76 @@ def test_state_dict_round_trips():
     obs = torch.randn(3, 4)
     torch.testing.assert_close(a.novelty(obs), b.novelty(obs))
     assert math.isfinite(a.loss(obs).item())
+
+
+# --- RandomNetworkDistillation ------------------------------------------------------------
+
+from torchrl_novelty.detectors import NormalizedObservations, RandomNetworkDistillation, SimHashCounts  # noqa: E402
+
+
+def test_rnd_novelty_is_the_summed_squared_error_to_the_frozen_target():
+    torch.manual_seed(0)
+    rnd = RandomNetworkDistillation(3, embedding_size=5, hidden=(8,))
+    obs = torch.randn(4, 3)
+    error = (rnd.predictor(obs) - rnd.target(obs)).pow(2)
+    torch.testing.assert_close(rnd.novelty(obs), error.sum(-1, keepdim=True))
+    torch.testing.assert_close(rnd.loss(obs), error.mean())
+    rnd.loss(obs).backward()
+    assert all(p.grad is None for p in rnd.target.parameters())
+    assert all(p.grad is not None for p in rnd.predictor.parameters())
+
+
+def test_rnd_training_lowers_the_novelty_of_seen_states_only():
+    torch.manual_seed(0)
+    rnd = RandomNetworkDistillation(2)
+    seen, unseen = torch.randn(64, 2) * 0.3, torch.randn(64, 2) * 0.3 + 4.0
+    optim = torch.optim.Adam(rnd.predictor.parameters(), lr=3e-3)
+    for _ in range(300):
+        optim.zero_grad()
+        rnd.loss(seen).backward()
+        optim.step()
+    assert rnd.novelty(unseen).mean() > 10 * rnd.novelty(seen).mean()
+
+
+# --- SimHashCounts ------------------------------------------------------------------------
+
+
+def test_counts_novelty_is_one_over_sqrt_count_plus_one():
+    counts = SimHashCounts(2, n_bits=12)
+    a, b = torch.tensor([[1.0, 2.0]]), torch.tensor([[-3.0, 0.5]])
+    assert counts.code(a).item() != counts.code(b).item()
+    loss = counts.loss(torch.cat([a.expand(8, 2), b]))
+    assert loss.item() == 0.0 and int(counts.counts.sum()) == 9
+    torch.testing.assert_close(counts.novelty(torch.cat([a, b])), torch.tensor([[1 / 3], [1 / 2**0.5]]))
+
+
+def test_counts_hash_is_fixed_by_the_seed_and_saved():
+    a, b = SimHashCounts(3, seed=1), SimHashCounts(3, seed=1)
+    obs = torch.randn(20, 3)
+    assert (a.code(obs) == b.code(obs)).all()
+    a.loss(obs)
+    c = SimHashCounts(3, seed=7)
+    c.load_state_dict(a.state_dict())
+    torch.testing.assert_close(c.novelty(obs), a.novelty(obs))
+
+
+def test_counts_rejects_a_bad_table_size():
+    with pytest.raises(ValueError, match=r"n_bits must be an integer in \[1, 24\]; got 40"):
+        SimHashCounts(2, n_bits=40)
+
+
+# --- NormalizedObservations ---------------------------------------------------------------
+
+
+def test_normalized_observations_standardise_with_the_training_batches():
+    torch.manual_seed(0)
+    inner = AutoEncoder(2)
+    detector = NormalizedObservations(inner)
+    obs = torch.tensor([[0.0, 10.0], [2.0, 30.0]])
+    torch.testing.assert_close(detector.novelty(obs), inner.novelty(obs))  # no data yet: identity
+    detector.loss(obs)
+    torch.testing.assert_close(detector.normalize(obs), torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
+    before = detector.stats.count.clone()
+    detector.novelty(obs)
+    assert detector.stats.count == before  # scoring does not move the statistics
+    torch.testing.assert_close(detector.novelty(obs), inner.novelty(detector.normalize(obs)))

@@ -11,7 +11,13 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 from torchrl.objectives import SoftUpdate
 
-from torchrl_novelty.detectors import AutoEncoder, NoveltyDetector
+from torchrl_novelty.detectors import (
+    AutoEncoder,
+    NormalizedObservations,
+    NoveltyDetector,
+    RandomNetworkDistillation,
+    SimHashCounts,
+)
 from torchrl_novelty.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
 from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
@@ -45,10 +51,17 @@ class Components:
 
 
 def make_detector(cfg: DictConfig, n_features: int) -> NoveltyDetector:
-    """The novelty detector named by ``cfg.novelty.name``."""
-    return AutoEncoder(
-        n_features, latent_size=cfg.novelty.latent_size, hidden=tuple(cfg.novelty.hidden)
-    )
+    """The novelty detector named by ``cfg.novelty.name``, behind observation standardisation if asked."""
+    novelty = cfg.novelty
+    if novelty.name == "autoencoder":
+        detector = AutoEncoder(n_features, latent_size=novelty.latent_size, hidden=tuple(novelty.hidden))
+    elif novelty.name == "rnd":
+        detector = RandomNetworkDistillation(
+            n_features, embedding_size=novelty.embedding_size, hidden=tuple(novelty.hidden)
+        )
+    else:
+        detector = SimHashCounts(n_features, n_bits=novelty.n_bits, seed=cfg.seed)
+    return NormalizedObservations(detector) if novelty.get("normalize_obs", False) else detector
 
 
 def make_actor(cfg: DictConfig, env: TransformedEnv) -> DuelingQValueActor:
@@ -120,9 +133,9 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
             buffer.append_transform(novelty)
         parts.novelty = novelty
         parts.novelty_loss = NoveltyLoss(novelty.detector)
-        parts.novelty_optimizer = torch.optim.Adam(
-            novelty.detector.parameters(), lr=cfg.novelty.lr, fused=cfg.perf.fused_adam
-        )
+        trainable = [p for p in novelty.detector.parameters() if p.requires_grad]
+        if trainable:  # a counting detector has nothing to optimise
+            parts.novelty_optimizer = torch.optim.Adam(trainable, lr=cfg.novelty.lr, fused=cfg.perf.fused_adam)
     return parts
 
 
@@ -135,6 +148,7 @@ def components_state(parts: Components) -> dict:
     }
     if parts.novelty is not None:
         state["novelty"] = parts.novelty.state_dict()
+    if parts.novelty_optimizer is not None:
         state["novelty_optimizer"] = parts.novelty_optimizer.state_dict()
     return state
 
@@ -146,4 +160,5 @@ def load_components_state(parts: Components, state: dict) -> None:
     parts.dqn_optimizer.load_state_dict(state["dqn_optimizer"])
     if parts.novelty is not None:
         parts.novelty.load_state_dict(state["novelty"])
+    if parts.novelty_optimizer is not None:
         parts.novelty_optimizer.load_state_dict(state["novelty_optimizer"])

@@ -13,7 +13,7 @@ from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
 __all__ = ["ConfigError", "validate", "NOVELTY_DETECTORS", "TIMINGS", "LOGGERS"]
 
-NOVELTY_DETECTORS = ("autoencoder",)
+NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
@@ -91,9 +91,16 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "exploration.init_temperature", lambda v: _is_number(v) and v >= min_t, f"a number >= exploration.min_temperature ({min_t})")
     _require(cfg, "exploration.decay", lambda v: _is_number(v) and v >= 0, "a number >= 0")
 
-    _require(cfg, "novelty.name", lambda v: v in NOVELTY_DETECTORS, f"one of {', '.join(NOVELTY_DETECTORS)}")
-    _require(cfg, "novelty.hidden", _positive_ints, "a list of integers >= 1")
-    _require(cfg, "novelty.latent_size", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
+    detector = _require(cfg, "novelty.name", lambda v: v in NOVELTY_DETECTORS, f"one of {', '.join(NOVELTY_DETECTORS)}")
+    if detector in ("autoencoder", "rnd"):
+        _require(cfg, "novelty.hidden", _positive_ints, "a list of integers >= 1")
+    if detector == "autoencoder":
+        _require(cfg, "novelty.latent_size", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
+    if detector == "rnd":
+        _require(cfg, "novelty.embedding_size", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+    if detector == "counts":
+        _require(cfg, "novelty.n_bits", lambda v: _is_int(v) and 1 <= v <= 24, "an integer in [1, 24]")
+    _require(cfg, "novelty.normalize_obs", lambda v: isinstance(v, bool), "true or false")
     _require(cfg, "novelty.lr", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "novelty.grad_clip", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "novelty.max_reward", lambda v: _is_number(v) and v > 0, "a number > 0")

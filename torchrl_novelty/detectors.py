@@ -17,8 +17,10 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
+from torchrl.envs.transforms.rnd import RunningMeanStd
+from torchrl.modules import MLP
 
-__all__ = ["NoveltyDetector", "AutoEncoder"]
+__all__ = ["NoveltyDetector", "AutoEncoder", "RandomNetworkDistillation", "SimHashCounts", "NormalizedObservations"]
 
 
 class NoveltyDetector(nn.Module, abc.ABC):
@@ -137,3 +139,160 @@ class AutoEncoder(NoveltyDetector):
     def loss(self, obs: torch.Tensor) -> torch.Tensor:
         """Mean squared reconstruction error over the batch and the features."""
         return (obs - self(obs)).pow(2).mean()
+
+
+class RandomNetworkDistillation(NoveltyDetector):
+    """Random network distillation (Burda et al., 2018) behind the detector interface.
+
+    A frozen, randomly initialised *target* network embeds each observation; a
+    *predictor* learns to reproduce the embedding on the states it is trained on.
+    The novelty is the predictor's squared error summed over the embedding (as for
+    the autoencoder, a sum: one surprising feature is not averaged away); the loss
+    is its mean.
+
+    Args:
+        n_features: number of observation features.
+        embedding_size: size of the target's embedding.
+        hidden: hidden sizes of both networks (ELU, as the paper's networks).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_novelty.detectors import RandomNetworkDistillation
+        >>> rnd = RandomNetworkDistillation(4)
+        >>> rnd.novelty(torch.randn(8, 4)).shape
+        torch.Size([8, 1])
+        >>> any(p.requires_grad for p in rnd.target.parameters())
+        False
+    """
+
+    def __init__(self, n_features: int, embedding_size: int = 32, hidden: Sequence[int] = (64, 64)) -> None:
+        super().__init__()
+        if not isinstance(n_features, int) or n_features < 1:
+            raise ValueError(f"n_features must be an integer >= 1; got {n_features!r}")
+        if not isinstance(embedding_size, int) or embedding_size < 1:
+            raise ValueError(f"embedding_size must be an integer >= 1; got {embedding_size!r}")
+        self.n_features = n_features
+        self.target = MLP(in_features=n_features, out_features=embedding_size, num_cells=list(hidden),
+                          activation_class=nn.ELU).requires_grad_(False)
+        self.predictor = MLP(in_features=n_features, out_features=embedding_size, num_cells=list(hidden),
+                             activation_class=nn.ELU)
+
+    def _error(self, obs: torch.Tensor) -> torch.Tensor:
+        self._check_features(obs)
+        with torch.no_grad():
+            target = self.target(obs)
+        return (self.predictor(obs) - target).pow(2)
+
+    def novelty(self, obs: torch.Tensor) -> torch.Tensor:
+        """Summed squared prediction error of the target embedding, shape ``[*B, 1]``."""
+        return self._error(obs).sum(dim=-1, keepdim=True)
+
+    def loss(self, obs: torch.Tensor) -> torch.Tensor:
+        """Mean squared prediction error on the batch."""
+        return self._error(obs).mean()
+
+
+class SimHashCounts(NoveltyDetector):
+    """Count-based novelty on SimHash codes (Tang et al., 2017): ``1 / sqrt(n(code) + 1)``.
+
+    An observation's code is the sign pattern of ``A @ obs`` for a fixed Gaussian
+    projection ``A`` (``n_bits`` rows), i.e. one of ``2**n_bits`` cells; the
+    detector counts how often each cell was seen. It learns by counting, not by
+    gradient: :meth:`loss` adds the batch to the counts and returns a constant
+    zero, so the training loop that trains the other detectors drives this one
+    too (it has no parameters, so there is no optimizer step).
+
+    Args:
+        n_features: number of observation features.
+        n_bits: bits of the hash (the table has ``2**n_bits`` counters).
+        seed: seed of the projection (fixed, saved in ``state_dict``).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_novelty.detectors import SimHashCounts
+        >>> counts = SimHashCounts(2, n_bits=8)
+        >>> obs = torch.tensor([[0.5, -1.0]])
+        >>> counts.novelty(obs).item()
+        1.0
+        >>> _ = counts.loss(obs.expand(3, 2))
+        >>> counts.novelty(obs).item()
+        0.5
+    """
+
+    def __init__(self, n_features: int, n_bits: int = 16, seed: int = 0) -> None:
+        super().__init__()
+        if not isinstance(n_features, int) or n_features < 1:
+            raise ValueError(f"n_features must be an integer >= 1; got {n_features!r}")
+        if not isinstance(n_bits, int) or not 1 <= n_bits <= 24:
+            raise ValueError(f"n_bits must be an integer in [1, 24]; got {n_bits!r}")
+        self.n_features = n_features
+        generator = torch.Generator().manual_seed(seed)
+        self.register_buffer("projection", torch.randn(n_bits, n_features, generator=generator))
+        self.register_buffer("powers", 2 ** torch.arange(n_bits))
+        self.register_buffer("counts", torch.zeros(2**n_bits, dtype=torch.int64))
+
+    def code(self, obs: torch.Tensor) -> torch.Tensor:
+        """The hash cell of each observation, shape ``[*B]``."""
+        self._check_features(obs)
+        bits = (obs.to(self.projection.dtype) @ self.projection.T) > 0
+        return (bits.long() * self.powers).sum(dim=-1)
+
+    def novelty(self, obs: torch.Tensor) -> torch.Tensor:
+        """``1 / sqrt(count + 1)`` of each observation's cell, shape ``[*B, 1]``."""
+        return (self.counts[self.code(obs)].to(obs.dtype) + 1).rsqrt().unsqueeze(-1)
+
+    def loss(self, obs: torch.Tensor) -> torch.Tensor:
+        """Counts the batch's cells; returns a zero (there is nothing to differentiate)."""
+        cells = self.code(obs).reshape(-1)
+        self.counts.index_add_(0, cells, torch.ones_like(cells))
+        return torch.zeros((), device=obs.device)
+
+
+class NormalizedObservations(NoveltyDetector):
+    """Standardises observations with running statistics before another detector.
+
+    Raw MountainCar velocity spans 0.14 while its position spans 1.8, so a
+    squared error is dominated by position; standardising first gives every
+    sensor the same weight. The statistics (TorchRL's ``RunningMeanStd``) are
+    updated with the batches the detector is trained on (:meth:`loss`), so
+    scoring never moves them.
+
+    Args:
+        detector: the detector to feed standardised observations.
+        clip: standardised values are clipped to ``[-clip, clip]``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_novelty.detectors import AutoEncoder, NormalizedObservations
+        >>> detector = NormalizedObservations(AutoEncoder(2))
+        >>> _ = detector.loss(torch.tensor([[0.0, 0.0], [2.0, 0.2]]))
+        >>> detector.stats.mean.tolist()
+        [1.0, 0.10000000149011612]
+    """
+
+    def __init__(self, detector: NoveltyDetector, clip: float = 5.0) -> None:
+        super().__init__()
+        if not clip > 0:
+            raise ValueError(f"clip must be > 0; got {clip!r}")
+        self.detector = detector
+        self.n_features = detector.n_features
+        self.clip = float(clip)
+        self.stats = RunningMeanStd(shape=(detector.n_features,), epsilon=0.0)
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        """Standardised, clipped observations (identity scale until some data is seen)."""
+        self._check_features(obs)
+        if self.stats.count == 0:
+            return obs
+        return self.stats.normalize(obs).to(obs.dtype).clamp(-self.clip, self.clip)
+
+    def encode(self, obs: torch.Tensor) -> torch.Tensor:
+        """The wrapped detector's latent code of the standardised observation."""
+        return self.detector.encode(self.normalize(obs))
+
+    def novelty(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.detector.novelty(self.normalize(obs))
+
+    def loss(self, obs: torch.Tensor) -> torch.Tensor:
+        self.stats.update(obs.detach().reshape(-1, self.n_features))
+        return self.detector.loss(self.normalize(obs))

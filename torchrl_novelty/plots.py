@@ -92,6 +92,8 @@ def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
     detector = make_detector(cfg, states["winning"].shape[-1])
     prefix = "detector."
     detector.load_state_dict({k[len(prefix):]: v for k, v in winner["novelty"].items() if k.startswith(prefix)})
+    if not hasattr(getattr(detector, "detector", detector), "encode"):
+        raise ValueError(f"the {cfg.novelty.name} detector of {run_dir} has no latent code to plot")
     with torch.no_grad():
         codes = detector.encode(torch.cat([states["other"], states["winning"]])).numpy()
     points = latent_embedding(codes, seed=cfg.seed)

@@ -72,7 +72,8 @@ def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str,
         _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
         loss_novelty = parts.novelty_loss(batch)["loss_novelty"]
         _check_finite(loss_novelty, "loss_novelty", progress)
-        _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
+        if parts.novelty_optimizer is not None:
+            _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
         losses["loss_novelty"] = loss_novelty.item()
     loss_dqn = parts.dqn_loss(batch)["loss"]
     _check_finite(loss_dqn, "loss_dqn", progress)

@@ -1,7 +1,8 @@
 # The paper's detector (sec. 2.2): 128-64-32-16-LS-16-32-64-128, LS = n_features // 2.
 name: autoencoder
 hidden: [128, 64, 32, 16]
-latent_size: null   # null: max(1, n_features // 2)
+latent_size: null     # null: max(1, n_features // 2)
+normalize_obs: false  # standardise observations (running stats) before the detector
 lr: 3.0e-4
 grad_clip: 1.0
-max_reward: 6.0     # ReLU6
+max_reward: 6.0       # ReLU6
