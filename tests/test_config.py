@@ -155,3 +155,18 @@ def test_counts_detector_counts_one_batch_per_update(tmp_path):
 
     parts.novelty.load_state_dict(load_checkpoint(tmp_path / "last.pt")["state"]["novelty"])
     assert int(parts.novelty.detector.detector.counts.sum()) == 16 * summary["updates"]
+
+
+@pytest.mark.parametrize("timing", ["stored", "update"])
+def test_paper_experiment_reproduces_the_authors_choices(timing, tmp_path):
+    from torchrl_novelty.train import train
+
+    cfg = make_config("env=cartpole", "+experiment=paper", f"timing={timing}", *TINY, "budget.max_episodes=2")
+    parts = build(cfg)
+    assert parts.dqn_loss.loss_function == "logcosh"
+    online = parts.dqn_loss.value_network_params.flatten_keys()
+    target = parts.dqn_loss.target_value_network_params.flatten_keys()
+    assert not any(torch.equal(online[k], target[k]) for k in online.keys() if k.endswith("weight"))
+    assert parts.novelty.from_next == (timing == "update")
+    assert not any(isinstance(t, NoveltyReward) for t in parts.buffer.transform)  # scored by the loop instead
+    assert train(cfg, tmp_path)["episodes"] == 2

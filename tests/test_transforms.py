@@ -288,3 +288,13 @@ def test_detector_without_novelty_is_rejected():
 def test_bad_arguments_name_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):
         NoveltyReward(AutoEncoder(4), **kwargs)
+
+
+def test_from_next_false_scores_the_state_the_step_started_from():
+    detector = AutoEncoder(4)
+    env = TransformedEnv(GymEnv("CartPole-v1"), NoveltyReward(detector, from_next=False).freeze())
+    env.set_seed(0)
+    td = env.rollout(4)
+    reference = NoveltyReward(detector).freeze()
+    torch.testing.assert_close(td["next", "intrinsic_reward"], reference.intrinsic_reward(td["observation"]))
+    assert not torch.allclose(td["next", "intrinsic_reward"], reference.intrinsic_reward(td["next", "observation"]))

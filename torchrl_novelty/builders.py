@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import torch
 from omegaconf import DictConfig
+from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
@@ -90,7 +91,10 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         n_features = probe.observation_space.shape[0]
         probe.close()
         detector = make_detector(cfg, n_features).to(device)
-        novelty = NoveltyReward(detector, max_reward=cfg.novelty.max_reward).to(device)
+        novelty = NoveltyReward(
+            detector, max_reward=cfg.novelty.max_reward,
+            from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
+        ).to(device)
     in_env = novelty
     if novelty is not None and cfg.timing.name == "update":
         in_env = novelty.clone().freeze()
@@ -128,9 +132,13 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         buffer=buffer,
         threshold=env_threshold(env_id, cfg.env.threshold),
     )
+    if cfg.agent.target_init == "independent":  # the authors' target: its own random initialisation
+        fresh = make_actor(cfg, env).to(device)  # (after SoftUpdate, whose constructor copies online -> target)
+        with torch.no_grad():
+            dqn_loss.target_value_network_params.update_(TensorDict.from_module(fresh.q_network))
     if novelty is not None:
-        if cfg.timing.name == "update":
-            buffer.append_transform(novelty)
+        if cfg.timing.name == "update" and not cfg.timing.detector_step_first:
+            buffer.append_transform(novelty)  # else the training loop scores each batch after the detector step
         parts.novelty = novelty
         parts.novelty_loss = NoveltyLoss(novelty.detector)
         trainable = [p for p in novelty.detector.parameters() if p.requires_grad]

@@ -81,6 +81,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "agent.gamma", lambda v: _is_number(v) and 0 < v <= 1, unit)
     _require(cfg, "agent.double_dqn", lambda v: isinstance(v, bool), "true or false")
     _require(cfg, "agent.loss_function", lambda v: v in LOSS_FUNCTIONS, f"one of {', '.join(LOSS_FUNCTIONS)}")
+    _require(cfg, "agent.target_init", lambda v: v in ("copy", "independent"), "one of copy, independent")
 
     batch_size = _require(cfg, "buffer.batch_size", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
     _require(cfg, "buffer.size", lambda v: _is_int(v) and v >= batch_size, f"an integer >= buffer.batch_size ({batch_size})")
@@ -105,6 +106,8 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "novelty.grad_clip", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "novelty.max_reward", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "timing.name", lambda v: v in TIMINGS, f"one of {', '.join(TIMINGS)}")
+    _require(cfg, "timing.score_next_state", lambda v: isinstance(v, bool), "true or false")
+    _require(cfg, "timing.detector_step_first", lambda v: isinstance(v, bool), "true or false")
 
     _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
 

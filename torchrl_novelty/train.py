@@ -66,15 +66,17 @@ def _optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, clip: 
 
 def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str, float]:
     """One gradient step of the detector and one of the Q-network on a sampled batch."""
-    batch = parts.buffer.sample()  # timing=update: NoveltyReward recomputes the reward here
+    batch = parts.buffer.sample()  # timing=update: NoveltyReward recomputes the reward here ...
     losses = {}
     if parts.novelty is not None:
-        _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
         loss_novelty = parts.novelty_loss(batch)["loss_novelty"]
         _check_finite(loss_novelty, "loss_novelty", progress)
         if parts.novelty_optimizer is not None:
             _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
         losses["loss_novelty"] = loss_novelty.item()
+        if cfg.timing.name == "update" and cfg.timing.detector_step_first:
+            parts.novelty(batch)  # ... or here, after the detector's step (the authors' order)
+        _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
     loss_dqn = parts.dqn_loss(batch)["loss"]
     _check_finite(loss_dqn, "loss_dqn", progress)
     _optimizer_step(parts.dqn_optimizer, loss_dqn, cfg.agent.grad_clip)

@@ -31,8 +31,10 @@ class NoveltyReward(Transform):
     from zero; the current batch is included before it is standardised). With
     ``max_reward=6`` the clamp is the paper's ReLU6.
 
-    The reward is always that of the transition's next state ``("next", in_key)``.
-    The transform works in two places (the paper's Table 4):
+    By default the reward of a transition is the novelty of its next state
+    ``("next", in_key)``; ``from_next=False`` scores the state the step started
+    from, ``in_key`` at the root (what the authors' code stored). The transform
+    works in two places (the paper's Table 4):
 
     - inside an env (:class:`~torchrl.envs.TransformedEnv`, ``Compose``, batched
       envs): the reward is computed at collection time and stored with the data;
@@ -52,6 +54,7 @@ class NoveltyReward(Transform):
             reward spec. Default ``("intrinsic_reward",)``.
         max_reward: upper cap of the reward (6 is ReLU6).
         eps: floor of the standard deviation, so the first batches stay finite.
+        from_next: score ``("next", in_key)`` (``True``) or ``in_key`` of the step's start.
 
     Examples:
         >>> import torch
@@ -77,6 +80,7 @@ class NoveltyReward(Transform):
         out_keys: Sequence[NestedKey] = ("intrinsic_reward",),
         max_reward: float = 6.0,
         eps: float = 1e-7,
+        from_next: bool = True,
     ) -> None:
         if not callable(getattr(detector, "novelty", None)):
             raise TypeError(
@@ -100,6 +104,7 @@ class NoveltyReward(Transform):
         self.stats = RunningMeanStd(shape=(), epsilon=0.0).double()
         self.max_reward = float(max_reward)
         self.eps = float(eps)
+        self.from_next = bool(from_next)
         self._frozen = False
 
     @property
@@ -153,20 +158,21 @@ class NoveltyReward(Transform):
         param = next(self.detector.parameters(), None)
         return torch.get_default_dtype() if param is None else param.dtype
 
-    def _write_reward(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+    def _write_reward(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         in_key, out_key = self.in_keys[0], self.out_keys[0]
-        obs = next_tensordict.get(in_key, None)
+        source, where = (next_tensordict, "under 'next'") if self.from_next else (tensordict, "at the root")
+        obs = source.get(in_key, None)
         if obs is None:
             raise KeyError(
-                f"NoveltyReward: in_key {in_key!r} not found under 'next'; available keys: "
-                f"{sorted(map(str, next_tensordict.keys(True, True)))}"
+                f"NoveltyReward: in_key {in_key!r} not found {where}; available keys: "
+                f"{sorted(map(str, source.keys(True, True)))}"
             )
         return next_tensordict.set(out_key, self.intrinsic_reward(obs))
 
     def _step(
         self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
     ) -> TensorDictBase:
-        return self._write_reward(next_tensordict)
+        return self._write_reward(tensordict, next_tensordict)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         # Nothing to write outside a step: a reset has no reward.
@@ -180,7 +186,7 @@ class NoveltyReward(Transform):
                 "NoveltyReward.forward expects transitions with a 'next' entry holding "
                 f"{self.in_keys[0]!r}; got keys {sorted(map(str, tensordict.keys()))}"
             )
-        self._write_reward(next_tensordict)
+        self._write_reward(tensordict, next_tensordict)
         return tensordict
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
