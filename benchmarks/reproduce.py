@@ -8,6 +8,7 @@ skipped and interrupted ones resumed, so the results accumulate across sessions;
 
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
+    python benchmarks/reproduce.py --novelty rnd counts --timing update --seeds 0-4   # detectors compared
     python benchmarks/reproduce.py --report-only
 """
 
@@ -47,16 +48,17 @@ def _status(run_dir: Path) -> str:
     return "new"
 
 
-def _run(env: str, reward: str, timing: str, seed: int, extra: list[str]) -> str:
-    run_dir = RUNS / f"{env}-{reward}-{timing}" / f"seed{seed}"
+def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str]) -> str:
+    cell = f"{env}-{reward}-{timing}" + ("" if novelty == "autoencoder" else f"-{novelty}")
+    run_dir = RUNS / cell / f"seed{seed}"
     status = _status(run_dir)
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
     if status == "resumable":
         args = [f"resume={run_dir}"]
     else:
-        args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"seed={seed}", "logger.progress=false",
-                "logger.backend=none", *extra]
+        args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"novelty={novelty}", f"seed={seed}",
+                "logger.progress=false", "logger.backend=none", *extra]
     command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
     environment = {**os.environ, "OMP_NUM_THREADS": "1"}
     result = subprocess.run(command, cwd=ROOT, env=environment, capture_output=True, text=True)
@@ -72,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env", nargs="+", default=["mountaincar", "acrobot"])
     parser.add_argument("--reward", nargs="+", default=["intrinsic"])
     parser.add_argument("--timing", nargs="+", default=["update", "stored"])
+    parser.add_argument("--novelty", nargs="+", default=["autoencoder"], help="detectors: autoencoder rnd counts")
     parser.add_argument("--seeds", default="0-19", help="e.g. 0-19 or 0,3,5-7")
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
     parser.add_argument("--evaluate", type=int, default=100, help="greedy episodes per winner in the report")
@@ -80,9 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.report_only:
-        cells = list(itertools.product(args.env, args.reward, args.timing, _seeds(args.seeds)))
+        cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, _seeds(args.seeds)))
         # seeds outermost: every cell gets its first seeds before any cell gets many
-        cells.sort(key=lambda cell: (cell[3], cell[0], cell[1], cell[2]))
+        cells.sort(key=lambda cell: (cell[4], *cell[:4]))
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             for future in as_completed([pool.submit(_run, *cell, args.extra) for cell in cells]):
                 log.info(future.result())
