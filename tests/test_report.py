@@ -56,10 +56,20 @@ def test_report_command_rejects_a_missing_dir(tmp_path, capsys):
 def test_runs_split_by_the_overrides_that_differ(tmp_path):
     for name, lr, seed, solved in [("a", "1e-3", 0, True), ("b", "1e-3", 1, False), ("c", "3e-4", 0, True)]:
         path = _run_dir(tmp_path, name, seed=seed, summary=_summary(solved, 10, 100, -100.0 if solved else None))
+        (path / "config.yaml").write_text((path / "config.yaml").read_text() + f"agent:\n  lr: {lr}\n")
         (path / ".hydra").mkdir()
         (path / ".hydra" / "overrides.yaml").write_text(
             f"- env=mountaincar\n- agent.lr={lr}\n- seed={seed}\n- logger.progress=false\n"
         )
     text = write_report([tmp_path], None)
-    assert "| MountainCar-v0 | intrinsic | update | agent.lr=1e-3 | 1/2 = 50%" in text
-    assert "| MountainCar-v0 | intrinsic | update | agent.lr=3e-4 | 1/1 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.001 | 1/2 = 50%" in text
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.0003 | 1/1 = 100%" in text
+
+
+def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(tmp_path):
+    for name, overrides in [("a", "- agent.lr=3e-4\n"), ("b", "- seed=1\n")]:
+        path = _run_dir(tmp_path, name, summary=_summary(True, 10, 100, -100.0))
+        (path / "config.yaml").write_text((path / "config.yaml").read_text() + "agent:\n  lr: 3.0e-4\n")
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(overrides)
+    assert "| MountainCar-v0 | intrinsic | update | – | 2/2 = 100%" in write_report([tmp_path], None)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 __all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
 
@@ -61,7 +61,8 @@ class RunRecord:
     reward: str
     timing: str
     seed: int
-    overrides: dict[str, str] = field(default_factory=dict)
+    config: Any = field(default=None, repr=False)
+    overridden: set[str] = field(default_factory=set)
     summary: dict[str, Any] | None = None
     evaluation: dict[str, Any] | None = field(default=None, repr=False)
 
@@ -81,7 +82,7 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
             summary_path = config_path.parent / "summary.json"
             records.append(RunRecord(
                 path=config_path.parent, env=cfg.env.id, reward=cfg.reward.mode,
-                timing=cfg.timing.name, seed=cfg.seed, overrides=_overrides(config_path.parent),
+                timing=cfg.timing.name, seed=cfg.seed, config=cfg, overridden=_overridden(config_path.parent),
                 summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
             ))
     return records
@@ -91,19 +92,25 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
 _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads", "device")
 
 
-def _overrides(run_dir: Path) -> dict[str, str]:
-    """The run's command-line overrides (Hydra's ``.hydra/overrides.yaml``), minus non-grouping ones."""
+def _overridden(run_dir: Path) -> set[str]:
+    """The keys the run overrode on the command line (``.hydra/overrides.yaml``), minus non-grouping ones."""
     path = run_dir / ".hydra" / "overrides.yaml"
     if not path.is_file():
-        return {}
-    pairs = (item.split("=", 1) for item in OmegaConf.load(path) if "=" in item)
-    return {key.lstrip("+~"): value for key, value in pairs
-            if key.lstrip("+~") not in _NOT_GROUPING and not key.startswith(("hydra", "logger"))}
+        return set()
+    keys = {item.split("=", 1)[0].lstrip("+~") for item in OmegaConf.load(path) if "=" in item}
+    return {key for key in keys if key not in _NOT_GROUPING and not key.startswith(("hydra", "logger"))}
+
+
+def _value(record: RunRecord, key: str) -> str:
+    """``key``'s value in the run's resolved config (a config group reads as its ``name``)."""
+    value = OmegaConf.select(record.config, key)
+    return str(value.get("name", value) if isinstance(value, DictConfig) else value)
 
 
 def _differing(records: list[RunRecord]) -> list[str]:
-    keys = sorted({key for record in records for key in record.overrides})
-    return [key for key in keys if len({record.overrides.get(key) for record in records}) > 1]
+    """Overridden keys whose resolved value is not the same in every run."""
+    keys = sorted(set().union(*(record.overridden for record in records))) if records else []
+    return [key for key in keys if len({_value(record, key) for record in records}) > 1]
 
 
 def _evaluation(record: RunRecord, episodes: int) -> dict[str, Any] | None:
@@ -169,7 +176,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
     differing = _differing(records)
     groups: dict[tuple[str, str, str, str], list[RunRecord]] = defaultdict(list)
     for record in records:
-        extra = ", ".join(f"{key}={record.overrides.get(key, '(default)')}" for key in differing)
+        extra = ", ".join(f"{key}={_value(record, key)}" for key in differing)
         groups[(record.env, record.reward, record.timing, extra)].append(record)
     lines = [
         "# Reproduction of Table 3 and Table 4 on torchrl_novelty",
