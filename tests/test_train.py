@@ -138,3 +138,29 @@ def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_p
     save_checkpoint(tmp_path / "last.pt", last)
     with pytest.raises(CheckpointError, match="does not fit the model its config builds"):
         train(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored")
+
+
+def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
+    first = train(tiny_cfg("budget.max_episodes=2", "resume=auto"), tmp_path)
+    assert first["episodes"] == 2
+    again = train(tiny_cfg("budget.max_episodes=2", "resume=auto"), tmp_path)
+    assert again == first  # already finished: nothing redone
+
+
+def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    class StopAfterTwoEpisodes(train_module.StopRequest):
+        @property
+        def requested(self):
+            return len((tmp_path / "metrics.csv").read_text().splitlines()) > 2
+
+        @requested.setter
+        def requested(self, value):
+            pass
+
+    monkeypatch.setattr(train_module, "StopRequest", StopAfterTwoEpisodes)
+    assert train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)["stop_reason"] == "interrupted"
+    monkeypatch.undo()
+    summary = train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)
+    assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"

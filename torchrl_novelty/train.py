@@ -125,8 +125,7 @@ def _seed(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict]:
-    run_dir = Path(cfg.resume)
+def _resumed_config(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, Path, dict]:
     checkpoint = load_checkpoint(run_dir / "last.pt")
     if checkpoint.get("kind") != "training":
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
@@ -142,7 +141,8 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer/``, logger
     files under ``logs/`` and a one-line ``summary.json``. With
     ``cfg.resume=<run dir>`` the run continues there from its ``last.pt``, with the
-    config it was started with.
+    config it was started with; ``cfg.resume=auto`` does so from ``run_dir`` itself
+    when it holds a ``last.pt`` (a requeued or re-launched job) and starts afresh otherwise.
 
     Returns:
         the summary (also written to ``summary.json``).
@@ -152,8 +152,11 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
     """
     checkpoint = None
-    if cfg.get("resume"):
-        cfg, run_dir, checkpoint = _resumed_config(cfg)
+    resume = cfg.get("resume")
+    if resume == "auto":
+        resume = run_dir if (Path(run_dir) / "last.pt").is_file() else None
+    if resume:
+        cfg, run_dir, checkpoint = _resumed_config(cfg, Path(resume))
         log.info("resuming %s with the config it was started with (other overrides are ignored)", run_dir)
     validate(cfg)
     run_dir = Path(run_dir)
