@@ -33,13 +33,13 @@ SIZES = {"CartPole-v1": (4, 2), "Acrobot-v1": (6, 3), "MountainCar-v0": (2, 3), 
 CHILD = r"""
 import json, resource, sys, tempfile, torch
 torch.set_num_threads({threads})
-impl, env_id, env_name, frames, intrinsic = {args!r}
+impl, env_id, env_name, frames, intrinsic, knobs = {args!r}
 if impl == "ours":
     from hydra import compose, initialize_config_dir
     from torchrl_novelty.train import train
     overrides = [f"env={{env_name}}", "reward=" + ("intrinsic" if intrinsic else "extrinsic"),
                  f"budget.max_frames={{frames}}", "logger.progress=false", "logger.backend=none",
-                 "logger.checkpoint_every=0", "threads={threads}"]
+                 "logger.checkpoint_every=0", "threads={threads}", *knobs]
     with initialize_config_dir(config_dir={conf!r}, version_base=None):
         cfg = compose(config_name="config", overrides=overrides)
     summary = train(cfg, tempfile.mkdtemp())
@@ -61,8 +61,8 @@ print(json.dumps({{"fps": fps, "rss_mb": resource.getrusage(resource.RUSAGE_SELF
 """
 
 
-def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int) -> dict:
-    code = CHILD.format(threads=threads, args=(impl, env_id, ENVS[env_id], frames, intrinsic),
+def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int, knobs: tuple = ()) -> dict:
+    code = CHILD.format(threads=threads, args=(impl, env_id, ENVS[env_id], frames, intrinsic, list(knobs)),
                         conf=str(ROOT / "conf"), bench=str(ROOT / "benchmarks"))
     environment = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONWARNINGS": "ignore"}
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, cwd=ROOT)
@@ -106,7 +106,11 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1])
     parser.add_argument("--envs", nargs="+", default=list(ENVS))
     parser.add_argument("--no-sb3", action="store_true")
+    parser.add_argument("--knobs", action="store_true",
+                        help="instead: the effect of each speed knob of our loop, as a ratio to its defaults")
     args = parser.parse_args()
+    if args.knobs:
+        return knob_effects(args)
     import torch
 
     lines = [
@@ -146,6 +150,36 @@ def main() -> None:
         lines.append("")
     OUT.write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT.relative_to(ROOT)}")
+
+
+#: Speed knobs that keep the maths (or say where they do not).
+KNOBS = {
+    "defaults (fused Adam, 1 frame per batch)": (),
+    "perf.fused_adam=false": ("perf.fused_adam=false",),
+    "collector.frames_per_batch=8 (8 updates per batch: same update ratio, policy refreshed every 8 frames)":
+        ("collector.frames_per_batch=8",),
+}
+
+
+def knob_effects(args: argparse.Namespace) -> None:
+    """Frames/s of our loop with each knob, interleaved, as a ratio to the defaults."""
+    out = OUT.with_name("throughput_knobs.md")
+    lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
+             f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
+             f"--envs {' '.join(args.envs)}`; {_cpu_model()}; 1 torch thread; median of {args.repeats}, interleaved.",
+             "", "| env | knob | fps | ratio to defaults |", "|---|---|---|---|"]
+    for env_id in args.envs:
+        runs = {name: [] for name in KNOBS}
+        for _ in range(args.repeats):
+            for name, knobs in KNOBS.items():
+                runs[name].append(measure("ours", env_id, args.frames, True, 1, knobs)["fps"])
+        base = statistics.median(runs[next(iter(KNOBS))])
+        for name, values in runs.items():
+            row = f"| {env_id} | {name} | {statistics.median(values):.1f} | {statistics.median(values) / base:.2f} |"
+            print(row, flush=True)
+            lines.append(row)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
 
 
 def _cpu_model() -> str:
