@@ -272,7 +272,7 @@ class DualRewardDQNLoss(LossModule):
             td_error = sum((q - y).abs() for q, y in zip(q_taken, targets))
         tensordict.set(keys.priority, td_error)
         out = TensorDict(loss=sum(losses))
-        if self.mode in ("extrinsic", "sum", "dual"):
+        if self.mode in ("extrinsic", "dual"):
             out.set("loss_extrinsic", losses[0].detach())
         if self.mode in ("intrinsic", "dual"):
             out.set("loss_intrinsic", losses[-1].detach())
