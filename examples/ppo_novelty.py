@@ -10,8 +10,12 @@ the same way.
 Usage:
     python examples/ppo_novelty.py --frames 200000 --beta 1.0
 
-Measured (this machine, 2-core AMD EPYC, one torch thread, seed 0):
-    not yet measured: a longer run is still to be made; the test runs two batches.
+Measured (2-core AMD EPYC, one torch thread, seed 0, 300k frames, 2048 per batch,
+the machine shared with two training runs):
+    --beta 1.0: best mean episode return -200.0 (never reached the flag), 840 s
+    --beta 0.0: best mean episode return -200.0 (never reached the flag), 755 s
+So with these PPO settings the bonus does not solve MountainCar within 300k frames; the
+example shows the wiring, not a tuned agent. The test runs two batches.
 """
 
 from __future__ import annotations
