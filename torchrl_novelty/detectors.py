@@ -48,6 +48,11 @@ class NoveltyDetector(nn.Module, abc.ABC):
             )
 
 
+def _check_positive_int(name: str, value: object) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+
+
 def _mlp(sizes: Sequence[int], activate_last: bool) -> list[nn.Module]:
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
@@ -99,12 +104,10 @@ class AutoEncoder(NoveltyDetector):
         hidden: Sequence[int] = (128, 64, 32, 16),
     ) -> None:
         super().__init__()
-        if not isinstance(n_features, int) or n_features < 1:
-            raise ValueError(f"n_features must be an integer >= 1; got {n_features!r}")
+        _check_positive_int("n_features", n_features)
         if latent_size is None:
             latent_size = max(1, n_features // 2)
-        if not isinstance(latent_size, int) or latent_size < 1:
-            raise ValueError(f"latent_size must be an integer >= 1; got {latent_size!r}")
+        _check_positive_int("latent_size", latent_size)
         hidden = tuple(hidden)
         if any(not isinstance(h, int) or h < 1 for h in hidden):
             raise ValueError(f"hidden sizes must be integers >= 1; got {hidden!r}")
@@ -167,10 +170,8 @@ class RandomNetworkDistillation(NoveltyDetector):
 
     def __init__(self, n_features: int, embedding_size: int = 32, hidden: Sequence[int] = (64, 64)) -> None:
         super().__init__()
-        if not isinstance(n_features, int) or n_features < 1:
-            raise ValueError(f"n_features must be an integer >= 1; got {n_features!r}")
-        if not isinstance(embedding_size, int) or embedding_size < 1:
-            raise ValueError(f"embedding_size must be an integer >= 1; got {embedding_size!r}")
+        _check_positive_int("n_features", n_features)
+        _check_positive_int("embedding_size", embedding_size)
         self.n_features = n_features
         self.target = MLP(in_features=n_features, out_features=embedding_size, num_cells=list(hidden),
                           activation_class=nn.ELU).requires_grad_(False)
@@ -221,8 +222,7 @@ class SimHashCounts(NoveltyDetector):
 
     def __init__(self, n_features: int, n_bits: int = 16, seed: int = 0) -> None:
         super().__init__()
-        if not isinstance(n_features, int) or n_features < 1:
-            raise ValueError(f"n_features must be an integer >= 1; got {n_features!r}")
+        _check_positive_int("n_features", n_features)
         if not isinstance(n_bits, int) or not 1 <= n_bits <= 24:
             raise ValueError(f"n_bits must be an integer in [1, 24]; got {n_bits!r}")
         self.n_features = n_features
