@@ -25,3 +25,21 @@ def test_previous_handlers_come_back():
     with StopRequest():
         assert signal.getsignal(signal.SIGTERM) != before
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_a_received_signal_is_handed_on_to_a_python_handler_installed_before():
+    calls = []
+    before = signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))
+    try:
+        with StopRequest() as stop:
+            os.kill(os.getpid(), signal.SIGUSR2)
+            assert stop.requested and calls == []  # the checkpoint comes first ...
+        assert calls == [signal.SIGUSR2]  # ... then e.g. submitit requeues the job
+    finally:
+        signal.signal(signal.SIGUSR2, before)
+
+
+def test_ctrl_c_is_not_handed_on_to_pythons_default_handler():
+    with StopRequest():
+        os.kill(os.getpid(), signal.SIGINT)
+    # leaving the context raised no KeyboardInterrupt
