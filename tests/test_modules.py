@@ -192,3 +192,9 @@ def test_actor_and_exploration_drive_a_collector(categorical):
     collector.shutdown()
     assert len(batches) == 2
     assert env.action_spec.is_in(batches[0]["action"])
+
+
+def test_actor_state_dict_holds_each_parameter_once():
+    actor = DuelingQValueActor(DuelingQNetwork(4, 2, hidden=(8,)), Categorical(2))
+    assert len(actor.state_dict()) == len(list(actor.parameters())) == 6
+    assert actor.q_network is actor.module[0]

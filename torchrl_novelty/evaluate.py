@@ -49,7 +49,8 @@ def evaluate(path: str | Path, episodes: int = 100, seed: int | None = None) -> 
     env = make_env(cfg.env.id, seed=seed)
     actor = make_actor(cfg, env)
     if checkpoint["kind"] == "policy":
-        actor.load_state_dict(checkpoint["actor"])
+        # winners saved between 8c41728 and this fix also hold a duplicate "q_network." copy
+        actor.load_state_dict({k: v for k, v in checkpoint["actor"].items() if not k.startswith("q_network.")})
     else:
         prefix = "value_network_params."
         params = {k[len(prefix):]: v for k, v in checkpoint["state"]["dqn_loss"].items() if k.startswith(prefix)}

@@ -184,12 +184,15 @@ class DuelingQValueActor(TensorDictSequential):
             )
         )
         super().__init__(*modules)
-        # The loss needs the Q-values only: it runs this module, not the whole actor.
-        self.q_network = modules[0]
         self.action_space = "one-hot" if isinstance(action_spec, OneHot) else "categorical"
         self.n_actions = n_actions
         self.num_heads = num_heads
         self.beta = beta
+
+    @property
+    def q_network(self) -> TensorDictModule:
+        """The module writing the Q-values (both heads in dual mode): what the loss runs."""
+        return self.module[0]
 
 
 class BoltzmannExploration(TensorDictModuleBase):
