@@ -1,0 +1,6 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=stored
+- seed=0
+- logger.progress=false
+- logger.backend=none
