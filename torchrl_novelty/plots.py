@@ -6,7 +6,7 @@
   of states seen before it (Figures 3/5/7/9). With more than two latent dims both
   sets go through **one** t-SNE fit, so their positions are comparable (the
   authors fitted the sets separately); two dims are drawn as they are, one dim
-  as a strip.
+  as two strips (earlier states at y=0, the winning episode at y=1).
 
 Needs the ``[plots]`` extra (matplotlib, scikit-learn).
 """
@@ -98,6 +98,8 @@ def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
         codes = detector.encode(torch.cat([states["other"], states["winning"]])).numpy()
     points = latent_embedding(codes, seed=cfg.seed)
     n_other = len(states["other"])
+    if codes.shape[1] == 1:  # two strips, so the sets do not hide each other
+        points[:n_other, 1] = 0.0
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.scatter(*points[:n_other].T, s=4, alpha=0.4, label="states before the winning episode")
