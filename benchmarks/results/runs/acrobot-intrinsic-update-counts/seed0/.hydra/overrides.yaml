@@ -1,0 +1,7 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=counts
+- seed=0
+- logger.progress=false
+- logger.backend=none

@@ -1,0 +1,7 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=rnd
+- seed=0
+- logger.progress=false
+- logger.backend=none
