@@ -187,6 +187,9 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold.",
         "",
+        f"Regenerate: `python -m torchrl_novelty.report {' '.join(str(r) for r in roots)}"
+        f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}`",
+        "",
         "| env | reward | timing | other overrides | success (ours) | success (paper) | score (ours) "
         "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
