@@ -36,10 +36,6 @@ def _discrete_action_spec(action_spec: TensorSpec, action_key: NestedKey) -> Ten
     return action_spec
 
 
-def _num_actions(action_spec: TensorSpec) -> int:
-    return action_spec.space.n
-
-
 class _DuelingHead(nn.Module):
     def __init__(self, in_features: int, n_actions: int) -> None:
         super().__init__()
@@ -162,7 +158,7 @@ class DuelingQValueActor(TensorDictSequential):
         action_key: NestedKey = "action",
     ) -> None:
         action_spec = _discrete_action_spec(action_spec, action_key)
-        n_actions = _num_actions(action_spec)
+        n_actions = action_spec.space.n
         num_heads = getattr(network, "num_heads", 1)
         if not beta >= 0:
             raise ValueError(f"beta must be >= 0; got {beta!r}")
