@@ -45,7 +45,7 @@ def test_report_counts_success_and_lists_unfinished_runs(tmp_path):
     assert "200 [150, 250]" in row  # episodes to solve: median [IQR]
     assert "`" + str(tmp_path / "d") + "`: interrupted" in text
     assert "`" + str(tmp_path / "e") + "`: no summary.json: running or died" in text
-    assert "| Acrobot-v1 | intrinsic | update | – | 1/1 = 100%" in text
+    assert "| Acrobot-v1 | intrinsic | update | – | 2000 ep | 1/1 = 100%" in text
 
 
 def test_report_command_rejects_a_missing_dir(tmp_path, capsys):
@@ -62,8 +62,8 @@ def test_runs_split_by_the_overrides_that_differ(tmp_path):
             f"- env=mountaincar\n- agent.lr={lr}\n- seed={seed}\n- logger.progress=false\n"
         )
     text = write_report([tmp_path], None)
-    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.001 | 1/2 = 50%" in text
-    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.0003 | 1/1 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.001 | 2000 ep | 1/2 = 50%" in text
+    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.0003 | 2000 ep | 1/1 = 100%" in text
 
 
 def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(tmp_path):
@@ -72,4 +72,31 @@ def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(t
         (path / "config.yaml").write_text((path / "config.yaml").read_text() + "agent:\n  lr: 3.0e-4\n")
         (path / ".hydra").mkdir()
         (path / ".hydra" / "overrides.yaml").write_text(overrides)
-    assert "| MountainCar-v0 | intrinsic | update | – | 2/2 = 100%" in write_report([tmp_path], None)
+    assert "| MountainCar-v0 | intrinsic | update | – | 2000 ep | 2/2 = 100%" in write_report([tmp_path], None)
+
+
+def test_a_frame_cap_does_not_split_a_group_and_shows_in_the_budget_column(tmp_path):
+    for name, seed, overrides, budget in [("a", 0, "- seed=0\n", ""),
+                                          ("b", 1, "- seed=1\n- budget.max_frames=100000\n",
+                                           "budget:\n  max_episodes: 2000\n  max_frames: 100000\n")]:
+        path = _run_dir(tmp_path, name, seed=seed, summary=_summary(name == "a", 10, 100_000, -100.0, stop=None
+                                                                   if name == "a" else "max_frames"))
+        (path / "config.yaml").write_text((path / "config.yaml").read_text() + budget)
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(overrides)
+    row = next(line for line in write_report([tmp_path], None).splitlines() if line.startswith("| Mountain"))
+    assert "| – | 2000 ep; 2000 ep, 100k frames | 1/2 = 50%" in row
+
+
+def test_curves_draws_one_figure_per_env_and_links_it(tmp_path):
+    runs, figures = tmp_path / "runs", tmp_path / "figures"
+    for name, env, seed, solved in [("a", "MountainCar-v0", 0, True), ("b", "MountainCar-v0", 1, False),
+                                    ("c", "Acrobot-v1", 0, True), ("d", "Acrobot-v1", 1, None)]:
+        path = _run_dir(runs, name, env=env, seed=seed,
+                        summary=None if solved is None else _summary(solved, 3, 600, -100.0 if solved else None))
+        (path / "metrics.csv").write_text("episode,frames,score\n1,200,-200\n2,400,-150\n3,600,-100\n")
+    assert main([str(runs), "--out", str(tmp_path / "report.md"), "--curves", str(figures)]) == 0
+    assert sorted(p.name for p in figures.iterdir()) == ["curves-Acrobot-v1.png", "curves-MountainCar-v0.png"]
+    text = (tmp_path / "report.md").read_text()
+    assert "![MountainCar-v0 learning curves](figures/curves-MountainCar-v0.png)" in text
+    assert (figures / "curves-Acrobot-v1.png").stat().st_size > 1000

@@ -2,7 +2,7 @@
 
 import json
 
-from conftest import TINY, run_app
+from conftest import CONF, TINY, run_app
 from torchrl_novelty.report import write_report
 
 FAST = ["env=cartpole", *TINY, "budget.max_episodes=1"]
@@ -22,6 +22,11 @@ def test_basic_multirun_gives_each_job_its_own_dir_named_by_its_overrides(tmp_pa
     assert names[0].endswith("seed=0") and names[1].endswith("seed=1") and "env=cartpole" in names[0]
 
 
+def _assert_report_has_both_jobs(sweep):
+    row = next(line for line in write_report([sweep], None).splitlines() if line.startswith("| CartPole-v1"))
+    assert row.startswith("| CartPole-v1 | intrinsic | update | – |") and "| 0/2 = 0% [" in row
+
+
 def test_joblib_launcher_runs_jobs_as_parallel_processes_and_the_report_reads_them(tmp_path):
     sweep = tmp_path / "sweep"
     result = run_app("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", *FAST, "seed=0,1",
@@ -29,8 +34,7 @@ def test_joblib_launcher_runs_jobs_as_parallel_processes_and_the_report_reads_th
     assert result.returncode == 0, result.stderr
     assert "Joblib" in result.stdout + result.stderr
     assert _job_seeds(sweep) == [0, 1]
-    report = write_report([sweep], None)
-    assert "| CartPole-v1 | intrinsic | update | – | 0/2 = 0%" in report
+    _assert_report_has_both_jobs(sweep)
 
 
 def test_submitit_local_launcher_runs_the_same_code_path(tmp_path):
@@ -39,6 +43,7 @@ def test_submitit_local_launcher_runs_the_same_code_path(tmp_path):
                      f"hydra.sweep.dir={sweep}", cwd=tmp_path, timeout=300)
     assert result.returncode == 0, result.stderr
     assert _job_seeds(sweep) == [0, 1]
+    _assert_report_has_both_jobs(sweep)
 
 
 def test_optuna_sweeper_runs_the_search_space(tmp_path):
@@ -49,3 +54,31 @@ def test_optuna_sweeper_runs_the_search_space(tmp_path):
     assert len(list(sweep.glob("*/summary.json"))) == 2
     best = (sweep / "optimization_results.yaml").read_text()
     assert "best_params" in best and "agent.lr" in best and "best_value: -" in best
+
+
+def _launcher(*overrides):
+    """The launcher config ``run.py -m`` would use with ``overrides``, and the launcher it builds."""
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose("config", overrides=list(overrides), return_hydra_config=True)
+    return cfg.hydra.launcher, instantiate(cfg.hydra.launcher)
+
+
+def test_slurm_launcher_config_takes_the_readme_overrides():
+    config, launcher = _launcher("hydra/launcher=submitit_slurm", "hydra.launcher.partition=cpu",
+                                 "hydra.launcher.timeout_min=240", "hydra.launcher.cpus_per_task=1")
+    assert type(launcher).__name__ == "SlurmLauncher"
+    assert (config.partition, config.timeout_min, config.cpus_per_task) == ("cpu", 240, 1)
+    assert config.signal_delay_s > 0  # submitit sends SIGUSR2 this long before the limit: we checkpoint
+
+
+def test_ray_launcher_config_composes_for_a_local_cluster_and_an_address():
+    # A Ray 2.61 head node listens on all interfaces even when told 127.0.0.1, so no test starts one.
+    config, launcher = _launcher("hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2",
+                                 "+hydra.launcher.ray.remote.num_cpus=1")
+    assert type(launcher).__name__ == "RayLauncher"
+    assert config.ray.init.address is None and config.ray.init.num_cpus == 2 and config.ray.remote.num_cpus == 1
+    config, _ = _launcher("hydra/launcher=ray", "hydra.launcher.ray.init.address=ray://head:10001")
+    assert config.ray.init.address == "ray://head:10001"

@@ -6,7 +6,9 @@
   of states seen before it (Figures 3/5/7/9). With more than two latent dims both
   sets go through **one** t-SNE fit, so their positions are comparable (the
   authors fitted the sets separately); two dims are drawn as they are, one dim
-  as two strips (earlier states at y=0, the winning episode at y=1).
+  as two strips (earlier states at y=0, the winning episode at y=1);
+- :func:`plot_learning_curves`, over many runs (the report's ``--curves``): the
+  share of runs solved against frames, and the median extrinsic score per episode.
 
 Needs the ``[plots]`` extra (matplotlib, scikit-learn).
 """
@@ -24,7 +26,7 @@ from omegaconf import OmegaConf
 from torchrl_novelty.checkpoint import load_checkpoint
 from torchrl_novelty.metrics import read_metrics
 
-__all__ = ["plot_scores", "plot_latent", "latent_embedding", "main"]
+__all__ = ["plot_scores", "plot_latent", "plot_learning_curves", "latent_embedding", "main"]
 
 
 def _pyplot():
@@ -109,6 +111,55 @@ def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return Path(out)
+
+
+def plot_learning_curves(groups: dict[str, list[Path]], title: str, out: str | Path) -> Path:
+    """Draws, for each labelled group of finished run dirs, two learning curves.
+
+    Left: the share of the group's runs solved by a given frame (a run stops when it
+    solves, so this is the curve a success rate is read from). Right: the median and
+    interquartile band of the extrinsic score per episode, over the runs that reached
+    that episode, drawn while at least two runs (or the only one) remain.
+
+    Args:
+        groups: label -> run dirs, each holding ``metrics.csv`` and ``summary.json``.
+        title: the figure's title (the env).
+        out: the PNG to write.
+
+    Returns:
+        The path written.
+    """
+    import json
+
+    plt = _pyplot()
+    fig, (solved_ax, score_ax) = plt.subplots(1, 2, figsize=(11, 4))
+    for label, run_dirs in sorted(groups.items()):
+        summaries = [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs]
+        end = max(s["frames"] for s in summaries)
+        solved_at = np.sort([s["frames"] for s in summaries if s["solved"]])
+        frames = np.concatenate([[0], solved_at, [end]])
+        share = np.concatenate([[0], np.arange(1, len(solved_at) + 1), [len(solved_at)]]) / len(summaries)
+        (line,) = solved_ax.step(frames, share, where="post", label=f"{label} (n={len(summaries)})")
+        scores = [np.array([float(r["score"]) for r in read_metrics(Path(d) / "metrics.csv")]) for d in run_dirs]
+        longest = max(len(s) for s in scores)
+        keep = min(2, len(scores))
+        episodes, q1, q2, q3 = [], [], [], []
+        for episode in range(longest):
+            values = [s[episode] for s in scores if len(s) > episode]
+            if len(values) < keep:
+                break
+            episodes.append(episode + 1)
+            for quartiles, value in zip((q1, q2, q3), np.percentile(values, [25, 50, 75])):
+                quartiles.append(value)
+        score_ax.plot(episodes, q2, color=line.get_color(), label=label)
+        score_ax.fill_between(episodes, q1, q3, color=line.get_color(), alpha=0.2)
+    solved_ax.set(xlabel="frames", ylabel="share of runs solved", ylim=(0, 1.02), title=f"{title}: runs solved")
+    score_ax.set(xlabel="episode", ylabel="extrinsic score (median, IQR)", title=f"{title}: score per episode")
+    solved_ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
     plt.close(fig)
     return Path(out)
 

@@ -2,11 +2,13 @@
 
 A run dir is any directory holding the ``config.yaml`` a run writes when it
 starts. Runs are grouped by env, reward, timing and any other command-line
-override whose value differs between runs (seeds pool); a group's row gives the
-success rate with a 95% Wilson interval, episodes and frames to solve (median and
+override whose value differs between runs (seeds pool; the ``budget`` does not
+split a group, it is a column: a run stopped by its frame cap counts as not
+solved). A group's row gives the success rate with a 95% Wilson interval, episodes and frames to solve (median and
 IQR), the winning score (mean ± std over solved runs, as the paper reports it),
 the wall time, and optionally a greedy evaluation of every winner. Runs without
 a ``summary.json`` are listed as running or died; the report works on partial sweeps.
+``--curves DIR`` also draws each env's learning curves (needs the ``[plots]`` extra).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import sys
 from collections import defaultdict
@@ -88,8 +91,10 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
     return records
 
 
-#: Overrides that never split a group: the grouping columns themselves, and what does not change results.
+#: Overrides that never split a group: the grouping columns themselves, what does not change results,
+#: and the budget, which is reported in its own column.
 _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads", "device")
+_NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
 
 
 def _overridden(run_dir: Path) -> set[str]:
@@ -98,7 +103,7 @@ def _overridden(run_dir: Path) -> set[str]:
     if not path.is_file():
         return set()
     keys = {item.split("=", 1)[0].lstrip("+~") for item in OmegaConf.load(path) if "=" in item}
-    return {key for key in keys if key not in _NOT_GROUPING and not key.startswith(("hydra", "logger"))}
+    return {key for key in keys if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
 
 
 def _value(record: RunRecord, key: str) -> str:
@@ -146,6 +151,16 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
 
 
+def _budget(runs: list[RunRecord]) -> str:
+    """The group's budgets, e.g. ``2000 ep`` or ``2000 ep; 2000 ep, 100k frames`` when runs differ."""
+    budgets = set()
+    for record in runs:
+        budget = OmegaConf.select(record.config, "budget", default=None) or {}
+        episodes, frames = budget.get("max_episodes", 2000), budget.get("max_frames")
+        budgets.add(f"{episodes} ep" + (f", {frames / 1000:g}k frames" if frames else ""))
+    return "; ".join(sorted(budgets))
+
+
 def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRecord], episodes: int) -> str:
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
@@ -161,7 +176,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     paper_rate = "–" if paper is None or reward != "intrinsic" else f"{paper[2] if timing == 'stored' else paper[3]}%"
     paper_score = "–" if paper is None or reward != "intrinsic" else paper[1]
     return " | ".join([
-        f"| {env}", reward, timing, extra or "–", rate, paper_rate,
+        f"| {env}", reward, timing, extra or "–", _budget(runs), rate, paper_rate,
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
         _median_iqr([r.summary["episodes"] for r in solved]),
         _median_iqr([r.summary["frames"] for r in solved]),
@@ -170,8 +185,38 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     ])
 
 
-def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0) -> str:
-    """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given."""
+def _write_curves(groups: dict[tuple[str, str, str, str], list[RunRecord]], curves: Path,
+                  out: Path | None) -> list[str]:
+    """Draws one learning-curve figure per env under ``curves``; returns the markdown linking them."""
+    from torchrl_novelty.plots import plot_learning_curves
+
+    curves.mkdir(parents=True, exist_ok=True)
+    by_env: dict[str, dict[str, list[Path]]] = defaultdict(dict)
+    for (env, reward, timing, extra), runs in groups.items():
+        finished = [r.path for r in runs if r.finished]
+        if finished:
+            by_env[env][" ".join(filter(None, [reward, timing, extra]))] = finished
+    lines = []
+    for env, env_groups in sorted(by_env.items()):
+        path = plot_learning_curves(env_groups, env, curves / f"curves-{env}.png")
+        link = os.path.relpath(path, Path(out).parent) if out is not None else path
+        lines += [f"![{env} learning curves]({link})", ""]
+    return lines
+
+
+def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0,
+                 curves: Path | None = None) -> str:
+    """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given.
+
+    Args:
+        roots: run dirs, or directories holding them (searched recursively).
+        out: the markdown file to write, or ``None``.
+        evaluate_episodes: greedy episodes per winner (0: only cached evaluations are shown).
+        curves: a directory for one learning-curve PNG per env, linked from the report.
+
+    Returns:
+        The markdown text.
+    """
     records = collect_runs(roots)
     differing = _differing(records)
     groups: dict[tuple[str, str, str, str], list[RunRecord]] = defaultdict(list)
@@ -182,7 +227,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "# Reproduction of Table 3 and Table 4 on torchrl_novelty",
         "",
         "Success: a run succeeds at its first training episode whose extrinsic return is above the",
-        "threshold, within 2000 episodes (the paper's protocol). Rate with a 95% Wilson interval;",
+        "threshold, within its budget (the paper's: 2000 episodes; a frame cap, where set, stops a run",
+        "earlier and it counts as not solved). Rate with a 95% Wilson interval;",
         "score: the winning episode's return, mean ± std over solved runs; episodes, frames and wall",
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold.",
@@ -190,12 +236,14 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         f"Regenerate: `python -m torchrl_novelty.report {' '.join(str(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}`",
         "",
-        "| env | reward | timing | other overrides | success (ours) | success (paper) | score (ours) "
+        "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | score (ours) "
         "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (env, reward, timing, extra), runs in sorted(groups.items()):
         lines.append(_group_row(env, reward, timing, extra, runs, evaluate_episodes))
+    if curves is not None:
+        lines += ["", *_write_curves(groups, Path(curves), out)]
     unfinished = [r for r in records if not r.finished]
     if unfinished:
         lines += ["", "Runs not finished (running, interrupted or died; not counted above):", ""]
@@ -213,12 +261,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or directories holding them (a multirun dir)")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")
+    parser.add_argument("--curves", type=Path, default=None, help="directory for learning-curve PNGs ([plots])")
     args = parser.parse_args(argv)
     missing = [d for d in args.dirs if not d.is_dir()]
     if missing:
         sys.stderr.write(f"error: not a directory: {missing[0]}\n")
         return 1
-    sys.stdout.write(write_report(args.dirs, args.out, args.evaluate))
+    sys.stdout.write(write_report(args.dirs, args.out, args.evaluate, args.curves))
     return 0
 
 

@@ -1,6 +1,1 @@
-- env=acrobot
-- reward=intrinsic
-- timing=update
-- seed=9
-- logger.progress=false
-- logger.backend=none
+- resume=/work/main/benchmarks/results/runs/acrobot-intrinsic-update/seed9

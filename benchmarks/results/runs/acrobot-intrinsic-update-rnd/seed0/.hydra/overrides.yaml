@@ -1,7 +1,0 @@
-- env=acrobot
-- reward=intrinsic
-- timing=update
-- novelty=rnd
-- seed=0
-- logger.progress=false
-- logger.backend=none
