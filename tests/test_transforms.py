@@ -197,6 +197,26 @@ def test_max_reward_sets_the_cap():
     assert t.freeze().intrinsic_reward(torch.tensor([[50.0]])).item() == 2.0
 
 
+def test_stats_window_weighs_a_batch_by_b_over_window_plus_b():
+    t = NoveltyReward(FixedNovelty(), stats_window=4)
+    t.intrinsic_reward(torch.full((8, 1), 10.0))  # count 0 -> 8: the first batch counts whole
+    t.intrinsic_reward(torch.zeros(4, 1))  # count capped at 4 first, so this batch has weight 4 / 8
+    assert int(t.count) == 8
+    assert t.mean.item() == pytest.approx(5.0)
+    assert t.std.item() == pytest.approx(5.0)  # two equal halves at 10 and 0
+
+
+def test_stats_window_lets_the_reward_recover_after_the_errors_drop():
+    errors = [torch.randn(256, 1) + 100.0 for _ in range(50)] + [torch.randn(256, 1) + 1.0 for _ in range(50)]
+    forgetting, all_time = NoveltyReward(FixedNovelty(), stats_window=1024), NoveltyReward(FixedNovelty())
+    for batch in errors:
+        forgetting.intrinsic_reward(batch), all_time.intrinsic_reward(batch)
+    assert all_time.mean.item() > 40.0 and forgetting.mean.item() < 2.0
+    novel = torch.tensor([[4.0]])  # 3 sigma above the recent errors
+    assert all_time.freeze().intrinsic_reward(novel).item() == 0.0
+    assert forgetting.freeze().intrinsic_reward(novel).item() > 2.0
+
+
 def test_first_error_gives_a_finite_zero_reward():
     t = NoveltyReward(FixedNovelty())
     assert t.intrinsic_reward(torch.tensor([[5.0]])).item() == 0.0
@@ -284,6 +304,7 @@ def test_detector_without_novelty_is_rejected():
     ({"max_reward": 0.0}, "max_reward must be > 0; got 0.0"),
     ({"eps": -1.0}, "eps must be > 0; got -1.0"),
     ({"in_keys": ["a", "b"]}, "exactly one in_key"),
+    ({"stats_window": 0}, "stats_window must be None or an integer >= 1; got 0"),
 ])
 def test_bad_arguments_name_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):

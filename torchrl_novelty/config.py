@@ -105,6 +105,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "novelty.lr", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "novelty.grad_clip", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "novelty.max_reward", lambda v: _is_number(v) and v > 0, "a number > 0")
+    _require(cfg, "novelty.stats_window", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
     _require(cfg, "timing.name", lambda v: v in TIMINGS, f"one of {', '.join(TIMINGS)}")
     _require(cfg, "timing.score_next_state", lambda v: isinstance(v, bool), "true or false")
     _require(cfg, "timing.detector_step_first", lambda v: isinstance(v, bool), "true or false")

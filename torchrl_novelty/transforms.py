@@ -31,6 +31,13 @@ class NoveltyReward(Transform):
     from zero; the current batch is included before it is standardised). With
     ``max_reward=6`` the clamp is the paper's ReLU6.
 
+    All-time statistics remember the untrained detector's large early errors. A
+    detector that learns fast (RND) then scores every later state below the old
+    mean, and the reward stays 0. ``stats_window=N`` makes the statistics forget:
+    the count is capped at ``N`` before each update, so a batch of ``b`` errors
+    has weight ``b / (N + b)``. That is an exponential moving average with a
+    memory of about ``N`` errors. ``None``, the default, keeps the paper's statistics.
+
     By default the reward of a transition is the novelty of its next state
     ``("next", in_key)``; ``from_next=False`` scores the state the step started
     from, ``in_key`` at the root (what the authors' code stored). The transform
@@ -55,6 +62,7 @@ class NoveltyReward(Transform):
         max_reward: upper cap of the reward (6 is ReLU6).
         eps: floor of the standard deviation, so the first batches stay finite.
         from_next: score ``("next", in_key)`` (``True``) or ``in_key`` of the step's start.
+        stats_window: forget errors older than about this many (``None``: never).
 
     Examples:
         >>> import torch
@@ -81,6 +89,7 @@ class NoveltyReward(Transform):
         max_reward: float = 6.0,
         eps: float = 1e-7,
         from_next: bool = True,
+        stats_window: int | None = None,
     ) -> None:
         if not callable(getattr(detector, "novelty", None)):
             raise TypeError(
@@ -97,6 +106,9 @@ class NoveltyReward(Transform):
             raise ValueError(f"max_reward must be > 0; got {max_reward!r}")
         if not eps > 0:
             raise ValueError(f"eps must be > 0; got {eps!r}")
+        if stats_window is not None and (not isinstance(stats_window, int) or isinstance(stats_window, bool)
+                                         or stats_window < 1):
+            raise ValueError(f"stats_window must be None or an integer >= 1; got {stats_window!r}")
         super().__init__(in_keys=in_keys, out_keys=out_keys)
         self.detector = detector
         # count starts at exactly 0 and float64 keeps the streaming stats exact
@@ -105,6 +117,7 @@ class NoveltyReward(Transform):
         self.max_reward = float(max_reward)
         self.eps = float(eps)
         self.from_next = bool(from_next)
+        self.stats_window = stats_window
         self._frozen = False
 
     @property
@@ -149,6 +162,8 @@ class NoveltyReward(Transform):
         """
         err = self.detector.novelty(obs.to(self._detector_dtype()))
         if not self._frozen:
+            if self.stats_window is not None:
+                self.stats.count.clamp_(max=self.stats_window)
             self.stats.update(err)
         sigma = self.stats.var.sqrt().clamp_min(self.eps)
         reward = ((err - self.stats.mean) / sigma).clamp(0.0, self.max_reward)
@@ -207,5 +222,5 @@ class NoveltyReward(Transform):
         return (
             f"{type(self).__name__}(detector={type(self.detector).__name__}, "
             f"in_keys={self.in_keys}, out_keys={self.out_keys}, max_reward={self.max_reward}, "
-            f"frozen={self._frozen})"
+            f"stats_window={self.stats_window}, frozen={self._frozen})"
         )

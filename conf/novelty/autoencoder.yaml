@@ -6,3 +6,4 @@ normalize_obs: false  # standardise observations (running stats) before the dete
 lr: 3.0e-4
 grad_clip: 1.0
 max_reward: 6.0       # ReLU6
+stats_window: null    # null: all-time reward statistics (paper); N: forget errors older than ~N

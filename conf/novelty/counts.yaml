@@ -5,3 +5,4 @@ normalize_obs: true   # the hash's random hyperplanes pass through the origin
 lr: 3.0e-4            # unused: counting has no parameters to optimise
 grad_clip: 1.0
 max_reward: 6.0
+stats_window: null    # null: all-time reward statistics (paper); N: forget errors older than ~N
