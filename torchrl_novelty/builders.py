@@ -92,7 +92,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         probe.close()
         detector = make_detector(cfg, n_features).to(device)
         novelty = NoveltyReward(
-            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.stats_window,
+            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.get("stats_window"),  # absent in older runs' configs
             from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
         ).to(device)
     in_env = novelty
