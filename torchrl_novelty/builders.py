@@ -91,8 +91,9 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         n_features = probe.observation_space.shape[0]
         probe.close()
         detector = make_detector(cfg, n_features).to(device)
+        # .get: the configs of runs saved before stats_window existed lack it
         novelty = NoveltyReward(
-            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.get("stats_window"),  # absent in older runs' configs
+            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.get("stats_window"),
             from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
         ).to(device)
     in_env = novelty
