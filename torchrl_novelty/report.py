@@ -37,6 +37,9 @@ PAPER = {
 }
 
 
+TITLE = "Reproduction of Table 3 and Table 4 on torchrl_novelty"
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion (95% for ``z=1.96``).
 
@@ -205,7 +208,7 @@ def _write_curves(groups: dict[tuple[str, str, str, str], list[RunRecord]], curv
 
 
 def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0,
-                 curves: Path | None = None) -> str:
+                 curves: Path | None = None, title: str = TITLE) -> str:
     """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given.
 
     Args:
@@ -213,6 +216,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         out: the markdown file to write, or ``None``.
         evaluate_episodes: greedy episodes per winner (0: only cached evaluations are shown).
         curves: a directory for one learning-curve PNG per env, linked from the report.
+        title: the report's heading.
 
     Returns:
         The markdown text.
@@ -224,7 +228,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         extra = ", ".join(f"{key}={_value(record, key)}" for key in differing)
         groups[(record.env, record.reward, record.timing, extra)].append(record)
     lines = [
-        "# Reproduction of Table 3 and Table 4 on torchrl_novelty",
+        f"# {title}",
         "",
         "Success: a run succeeds at its first training episode whose extrinsic return is above the",
         "threshold, within its budget (the paper's: 2000 episodes; a frame cap, where set, stops a run",
@@ -234,7 +238,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "averages) and how many winners average above the threshold.",
         "",
         f"Regenerate: `python -m torchrl_novelty.report {' '.join(str(r) for r in roots)}"
-        f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}`",
+        f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
+        f"{f' --curves {curves}' if curves is not None else ''}`",
         "",
         "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | score (ours) "
         "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
@@ -262,12 +267,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")
     parser.add_argument("--curves", type=Path, default=None, help="directory for learning-curve PNGs ([plots])")
+    parser.add_argument("--title", default=TITLE, help="the report's heading")
     args = parser.parse_args(argv)
     missing = [d for d in args.dirs if not d.is_dir()]
     if missing:
         sys.stderr.write(f"error: not a directory: {missing[0]}\n")
         return 1
-    sys.stdout.write(write_report(args.dirs, args.out, args.evaluate, args.curves))
+    sys.stdout.write(write_report(args.dirs, args.out, args.evaluate, args.curves, args.title))
     return 0
 
 
