@@ -1,7 +1,8 @@
 """Runs the paper's protocol on our code and writes the tables (issue: reproduce Table 3/4).
 
 Each run is ``python run.py env=E reward=R timing=T seed=S`` in its own dir
-``benchmarks/results/runs/<env>-<reward>-<timing>/seed<S>``. Runs that finished are
+``benchmarks/results/runs/<env>-<reward>-<timing>[-<novelty>][-<tag>]/seed<S>`` (the
+detector when not the autoencoder; ``--tag`` names runs with extra overrides). Runs that finished are
 skipped and interrupted ones resumed, so the results accumulate across sessions;
 ``--jobs`` runs go in parallel (one torch thread each). At the end (and with
 ``--report-only``) the report is rebuilt from every run dir found.
@@ -9,6 +10,7 @@ skipped and interrupted ones resumed, so the results accumulate across sessions;
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
     python benchmarks/reproduce.py --novelty rnd counts --timing update --seeds 0-4   # detectors compared
+    python benchmarks/reproduce.py --env acrobot --novelty rnd --tag window --seeds 0-2 novelty.stats_window=25600
     python benchmarks/reproduce.py --report-only
 """
 
@@ -48,8 +50,9 @@ def _status(run_dir: Path) -> str:
     return "new"
 
 
-def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str]) -> str:
-    cell = f"{env}-{reward}-{timing}" + ("" if novelty == "autoencoder" else f"-{novelty}")
+def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str], tag: str | None) -> str:
+    parts = [env, reward, timing, None if novelty == "autoencoder" else novelty, tag]
+    cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
     status = _status(run_dir)
     if status == "done":
@@ -78,16 +81,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="0-19", help="e.g. 0-19 or 0,3,5-7")
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
     parser.add_argument("--evaluate", type=int, default=100, help="greedy episodes per winner in the report")
+    parser.add_argument("--tag", default=None, help="appended to the cell's dir name (runs with extra overrides)")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("extra", nargs="*", help="more run.py overrides, e.g. agent.loss_function=logcosh")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.extra and not args.tag and not all(item.startswith("budget.") for item in args.extra):
+        parser.error("overrides other than budget.* change the runs: give them a --tag, so their dirs differ")
     if not args.report_only:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, _seeds(args.seeds)))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            for future in as_completed([pool.submit(_run, *cell, args.extra) for cell in cells]):
+            for future in as_completed([pool.submit(_run, *cell, args.extra, args.tag) for cell in cells]):
                 log.info(future.result())
     from torchrl_novelty.report import write_report
 
