@@ -156,6 +156,7 @@ def main() -> None:
 KNOBS = {
     "defaults (fused Adam, 1 frame per batch)": (),
     "perf.fused_adam=false": ("perf.fused_adam=false",),
+    "perf.precision=bf16 (autocast of the networks in the updates; not bit-identical)": ("perf.precision=bf16",),
     "collector.frames_per_batch=8 (8 updates per batch: same update ratio, policy refreshed every 8 frames)":
         ("collector.frames_per_batch=8",),
 }

@@ -51,6 +51,16 @@ def test_same_seed_gives_identical_metrics(tiny_cfg, tmp_path):
     assert first != (tmp_path / "c" / "metrics.csv").read_text()
 
 
+@pytest.mark.parametrize("reward", ["intrinsic", "dual"])
+def test_bf16_precision_trains_with_fp32_losses_and_changes_the_numbers(tiny_cfg, tmp_path, reward):
+    fp32 = tiny_cfg("budget.max_episodes=3", f"reward={reward}")
+    train(fp32, tmp_path / "fp32")
+    train(tiny_cfg("budget.max_episodes=3", f"reward={reward}", "perf.precision=bf16"), tmp_path / "bf16")
+    rows = {name: read_metrics(tmp_path / name / "metrics.csv") for name in ("fp32", "bf16")}
+    assert all(r["loss_dqn"] and torch.isfinite(torch.tensor(float(r["loss_dqn"]))) for r in rows["bf16"])
+    assert [r["loss_dqn"] for r in rows["fp32"]] != [r["loss_dqn"] for r in rows["bf16"]]
+
+
 def test_stop_rule_saves_the_winner_at_the_first_episode_above_threshold(tmp_path):
     cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY)
     summary = train(cfg, tmp_path)

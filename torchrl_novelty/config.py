@@ -15,6 +15,7 @@ __all__ = ["ConfigError", "validate", "NOVELTY_DETECTORS", "TIMINGS", "LOGGERS"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
+PRECISIONS = ("fp32", "bf16")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
 
@@ -111,6 +112,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "timing.detector_step_first", lambda v: isinstance(v, bool), "true or false")
 
     _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
+    _require(cfg, "perf.precision", lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
 
     backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
     package = LOGGERS[backend]

@@ -223,7 +223,7 @@ class DualRewardDQNLoss(LossModule):
         tensordict = tensordict.select(*self.value_network.in_keys, strict=False).copy()
         with params.to_module(self.value_network):
             self.value_network(tensordict)
-        return self._q_heads(tensordict)
+        return [q.float() for q in self._q_heads(tensordict)]  # fp32 targets under a bf16 autocast
 
     def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor):
         keys = self.tensor_keys

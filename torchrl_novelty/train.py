@@ -68,8 +68,12 @@ def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str,
     """One gradient step of the detector and one of the Q-network on a sampled batch."""
     batch = parts.buffer.sample()  # timing=update: NoveltyReward recomputes the reward here ...
     losses = {}
+    # perf.precision=bf16: the networks' matmuls in bfloat16; rewards, Q targets and losses stay fp32
+    bf16 = cfg.perf.get("precision") == "bf16"  # .get: older runs' configs lack the key
+    autocast = torch.autocast(torch.device(cfg.device).type, dtype=torch.bfloat16, enabled=bf16)
     if parts.novelty is not None:
-        loss_novelty = parts.novelty_loss(batch)["loss_novelty"]
+        with autocast:
+            loss_novelty = parts.novelty_loss(batch)["loss_novelty"].float()
         _check_finite(loss_novelty, "loss_novelty", progress)
         if parts.novelty_optimizer is not None:
             _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
@@ -77,7 +81,8 @@ def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str,
         if cfg.timing.name == "update" and cfg.timing.detector_step_first:
             parts.novelty(batch)  # ... or here, after the detector's step (the authors' order)
         _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
-    loss_dqn = parts.dqn_loss(batch)["loss"]
+    with autocast:
+        loss_dqn = parts.dqn_loss(batch)["loss"]
     _check_finite(loss_dqn, "loss_dqn", progress)
     _optimizer_step(parts.dqn_optimizer, loss_dqn, cfg.agent.grad_clip)
     parts.target_updater.step()
