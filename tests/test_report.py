@@ -100,3 +100,16 @@ def test_curves_draws_one_figure_per_env_and_links_it(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "![MountainCar-v0 learning curves](figures/curves-MountainCar-v0.png)" in text
     assert (figures / "curves-Acrobot-v1.png").stat().st_size > 1000
+
+
+def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
+    for name, precision in [("old", None), ("new", "fp32"), ("bf16", "bf16")]:
+        path = _run_dir(tmp_path, name, summary=_summary(True, 10, 100, -100.0))
+        if precision is not None:
+            (path / "config.yaml").write_text((path / "config.yaml").read_text() + f"perf:\n  precision: {precision}\n")
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(
+            "- env=mountaincar\n" + (f"- perf.precision={precision}\n" if precision else ""))
+    text = write_report([tmp_path], None)
+    assert "| MountainCar-v0 | intrinsic | update | perf.precision=fp32 | 2000 ep | 2/2 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | perf.precision=bf16 | 2000 ep | 1/1 = 100%" in text

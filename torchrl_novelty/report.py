@@ -14,6 +14,7 @@ a ``summary.json`` are listed as running or died; the report works on partial sw
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -27,6 +28,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 __all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
+
+_ABSENT = object()
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
@@ -100,18 +103,51 @@ _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads
 _NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
 
 
-def _overridden(run_dir: Path) -> set[str]:
-    """The keys the run overrode on the command line (``.hydra/overrides.yaml``), minus non-grouping ones."""
+def _overrides(run_dir: Path) -> list[str]:
+    """The run's command-line overrides (``.hydra/overrides.yaml``), ``key=value`` items only."""
     path = run_dir / ".hydra" / "overrides.yaml"
-    if not path.is_file():
-        return set()
-    keys = {item.split("=", 1)[0].lstrip("+~") for item in OmegaConf.load(path) if "=" in item}
+    return [item for item in OmegaConf.load(path) if "=" in item] if path.is_file() else []
+
+
+def _overridden(run_dir: Path) -> set[str]:
+    """The keys the run overrode on the command line, minus non-grouping ones."""
+    keys = {item.split("=", 1)[0].lstrip("+~") for item in _overrides(run_dir)}
     return {key for key in keys if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
 
 
+#: The app's config dir, for the defaults of keys that older runs' configs lack.
+_CONF = Path(__file__).resolve().parents[1] / "conf"
+_GROUPS = ("env", "reward", "novelty", "timing", "experiment")
+
+
+@functools.lru_cache(maxsize=None)
+def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
+    """Today's config for these group choices, or ``None`` where the app's ``conf/`` is not at hand."""
+    if not (_CONF / "config.yaml").is_file():
+        return None
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_dir(config_dir=str(_CONF), version_base=None):
+            return compose(config_name="config", overrides=list(group_choices))
+    except (HydraException, OmegaConfBaseException):  # a choice that no longer exists: no default
+        return None
+
+
 def _value(record: RunRecord, key: str) -> str:
-    """``key``'s value in the run's resolved config (a config group reads as its ``name``)."""
-    value = OmegaConf.select(record.config, key)
+    """``key``'s value in the run's resolved config (a config group reads as its ``name``).
+
+    A key the run's config lacks (it was added later) reads as today's default,
+    so that adding a config key does not split old runs from new ones.
+    """
+    value = OmegaConf.select(record.config, key, default=_ABSENT)
+    if value is _ABSENT:
+        defaults = _default_config(tuple(sorted(
+            item for item in _overrides(record.path) if item.split("=", 1)[0].lstrip("+~") in _GROUPS
+        )))
+        value = None if defaults is None else OmegaConf.select(defaults, key)
     return str(value.get("name", value) if isinstance(value, DictConfig) else value)
 
 
