@@ -106,6 +106,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1])
     parser.add_argument("--envs", nargs="+", default=list(ENVS))
     parser.add_argument("--no-sb3", action="store_true")
+    parser.add_argument("--out", type=Path, default=OUT, help="the results file")
     parser.add_argument("--knobs", action="store_true",
                         help="instead: the effect of each speed knob of our loop, as a ratio to its defaults")
     args = parser.parse_args()
@@ -117,7 +118,8 @@ def main() -> None:
         "# Training throughput at the paper's settings",
         "",
         f"Command: `python benchmarks/throughput.py --frames {args.frames} --repeats {args.repeats} "
-        f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}`",
+        f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}"
+        f"{'' if args.out == OUT else f' --out {args.out}'}`",
         f"Machine: {platform.processor() or platform.machine()}, {_cpu_model()}; torch {torch.__version__}, "
         f"python {platform.python_version()}.",
         f"Each number: median of {args.repeats} runs of {args.frames} frames (256 warm-up frames without updates "
@@ -148,8 +150,8 @@ def main() -> None:
                 print(row, flush=True)
                 lines.append(row)
         lines.append("")
-    OUT.write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
 
 
 #: Speed knobs that keep the maths (or say where they do not).
@@ -164,7 +166,7 @@ KNOBS = {
 
 def knob_effects(args: argparse.Namespace) -> None:
     """Frames/s of our loop with each knob, interleaved, as a ratio to the defaults."""
-    out = OUT.with_name("throughput_knobs.md")
+    out = args.out if args.out != OUT else OUT.with_name("throughput_knobs.md")
     lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
              f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
              f"--envs {' '.join(args.envs)}`; {_cpu_model()}; 1 torch thread; median of {args.repeats}, interleaved.",
@@ -180,7 +182,7 @@ def knob_effects(args: argparse.Namespace) -> None:
             print(row, flush=True)
             lines.append(row)
     out.write_text("\n".join(lines) + "\n")
-    print(f"wrote {out.relative_to(ROOT)}")
+    print(f"wrote {out}")
 
 
 def _cpu_model() -> str:
