@@ -16,6 +16,7 @@ Needs the ``[plots]`` extra (matplotlib, scikit-learn).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -131,8 +132,6 @@ def plot_learning_curves(groups: dict[str, list[Path]], title: str, out: str | P
     Returns:
         The path written.
     """
-    import json
-
     plt = _pyplot()
     fig, (solved_ax, score_ax) = plt.subplots(1, 2, figsize=(11, 4))
     for label, run_dirs in sorted(groups.items()):

@@ -4,8 +4,8 @@ A run dir is any directory holding the ``config.yaml`` a run writes when it
 starts. Runs are grouped by env, reward, timing and any other command-line
 override whose value differs between runs (seeds pool; the ``budget`` does not
 split a group, it is a column: a run stopped by its frame cap counts as not
-solved). A group's row gives the success rate with a 95% Wilson interval, episodes and frames to solve (median and
-IQR), the winning score (mean ± std over solved runs, as the paper reports it),
+solved). A group's row gives the success rate with a 95% Wilson interval,
+episodes and frames to solve (median and IQR), the winning score (mean ± std over solved runs, as the paper reports it),
 the wall time, and optionally a greedy evaluation of every winner. Runs without
 a ``summary.json`` are listed as running or died; the report works on partial sweeps.
 ``--curves DIR`` also draws each env's learning curves (needs the ``[plots]`` extra).
@@ -29,8 +29,6 @@ from omegaconf import DictConfig, OmegaConf
 
 __all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
 
-_ABSENT = object()
-
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
     "MountainCar-v0": (-110, "-96.684 ± 7.028", 61, 98),
@@ -38,9 +36,9 @@ PAPER = {
     "CartPole-v1": (475, "499.483 ± 3.05", 75, 60),
     "LunarLander-v3": (200, "234.881 ± 33.86", 11, 14),
 }
-
-
+#: The report's default heading.
 TITLE = "Reproduction of Table 3 and Table 4 on torchrl_novelty"
+_ABSENT = object()  # a config key the run's config lacks
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
