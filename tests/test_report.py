@@ -113,3 +113,13 @@ def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
     text = write_report([tmp_path], None)
     assert "| MountainCar-v0 | intrinsic | update | perf.precision=fp32 | 2000 ep | 2/2 = 100%" in text
     assert "| MountainCar-v0 | intrinsic | update | perf.precision=bf16 | 2000 ep | 1/1 = 100%" in text
+
+
+def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
+    for name, overrides in [("a", "- seed=0\n"), ("b", "- +experiment=paper\n- seed=0\n")]:
+        path = _run_dir(tmp_path, name, summary=_summary(True, 10, 100, -100.0))
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(overrides)
+    text = write_report([tmp_path], None)
+    assert "| MountainCar-v0 | intrinsic | update | experiment=None | 2000 ep | 1/1 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | experiment=paper | 2000 ep | 1/1 = 100%" in text

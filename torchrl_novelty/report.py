@@ -137,14 +137,18 @@ def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
 def _value(record: RunRecord, key: str) -> str:
     """``key``'s value in the run's resolved config (a config group reads as its ``name``).
 
-    A key the run's config lacks (it was added later) reads as today's default,
-    so that adding a config key does not split old runs from new ones.
+    A key the resolved config lacks is either a group merged into the root (its
+    choice, e.g. ``+experiment=paper``, reads from the run's overrides) or a key
+    added after the run, which reads as today's default, so that adding a config
+    key does not split old runs from new ones.
     """
     value = OmegaConf.select(record.config, key, default=_ABSENT)
     if value is _ABSENT:
-        defaults = _default_config(tuple(sorted(
-            item for item in _overrides(record.path) if item.split("=", 1)[0].lstrip("+~") in _GROUPS
-        )))
+        overrides = dict(item.split("=", 1) for item in _overrides(record.path))
+        overrides = {name.lstrip("+~"): choice for name, choice in overrides.items()}
+        if key in overrides:
+            return overrides[key]
+        defaults = _default_config(tuple(sorted(f"{k}={v}" for k, v in overrides.items() if k in _GROUPS)))
         value = None if defaults is None else OmegaConf.select(defaults, key)
     return str(value.get("name", value) if isinstance(value, DictConfig) else value)
 
