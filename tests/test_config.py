@@ -172,3 +172,9 @@ def test_paper_experiment_reproduces_the_authors_choices(timing, tmp_path):
     assert parts.novelty.from_next == (timing == "update")
     assert not any(isinstance(t, NoveltyReward) for t in parts.buffer.transform)  # scored by the loop instead
     assert train(cfg, tmp_path)["episodes"] == 2
+
+
+def test_rnd_reward_statistics_forget_by_default_and_the_autoencoders_do_not():
+    assert build(make_config("env=acrobot", "novelty=rnd", *TINY)).novelty.stats_window == 25600
+    assert build(make_config("env=acrobot", *TINY)).novelty.stats_window is None
+    assert build(make_config("env=acrobot", "novelty.stats_window=512", *TINY)).novelty.stats_window == 512
