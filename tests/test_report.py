@@ -123,3 +123,10 @@ def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
     text = write_report([tmp_path], None)
     assert "| MountainCar-v0 | intrinsic | update | experiment=None | 2000 ep | 1/1 = 100%" in text
     assert "| MountainCar-v0 | intrinsic | update | experiment=paper | 2000 ep | 1/1 = 100%" in text
+
+
+def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
+    path = _run_dir(tmp_path, "rnd", summary=_summary(True, 10, 100, -100.0))
+    (path / "config.yaml").write_text((path / "config.yaml").read_text() + "novelty:\n  name: rnd\n")
+    row = next(line for line in write_report([tmp_path], None).splitlines() if line.startswith("| Mountain"))
+    assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in row

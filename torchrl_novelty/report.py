@@ -213,9 +213,11 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     if evaluations:
         above = sum(e["above_threshold"] for e in evaluations)
         greedy = f"{_mean_std([e['mean'] for e in evaluations], 1)}; {above}/{len(evaluations)} above"
-    paper = PAPER.get(env)
-    paper_rate = "–" if paper is None or reward != "intrinsic" else f"{paper[2] if timing == 'stored' else paper[3]}%"
-    paper_score = "–" if paper is None or reward != "intrinsic" else paper[1]
+    # the paper measured the autoencoder with the intrinsic reward only
+    detector = OmegaConf.select(runs[0].config, "novelty.name", default="autoencoder")
+    paper = PAPER.get(env) if reward == "intrinsic" and detector == "autoencoder" else None
+    paper_rate = "–" if paper is None else f"{paper[2] if timing == 'stored' else paper[3]}%"
+    paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", _budget(runs), rate, paper_rate,
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
