@@ -63,7 +63,7 @@ def test_runs_split_by_the_overrides_that_differ(tmp_path):
         )
     text = write_report([tmp_path], None)
     assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.001 | 2000 ep | 1/2 = 50%" in text
-    assert "| MountainCar-v0 | intrinsic | update | agent.lr=0.0003 | 2000 ep | 1/1 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | – | 2000 ep | 1/1 = 100%" in text  # 3e-4: the default
 
 
 def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(tmp_path):
@@ -111,7 +111,7 @@ def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
         (path / ".hydra" / "overrides.yaml").write_text(
             "- env=mountaincar\n" + (f"- perf.precision={precision}\n" if precision else ""))
     text = write_report([tmp_path], None)
-    assert "| MountainCar-v0 | intrinsic | update | perf.precision=fp32 | 2000 ep | 2/2 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | – | 2000 ep | 2/2 = 100%" in text  # fp32: the default
     assert "| MountainCar-v0 | intrinsic | update | perf.precision=bf16 | 2000 ep | 1/1 = 100%" in text
 
 
@@ -121,7 +121,7 @@ def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
         (path / ".hydra").mkdir()
         (path / ".hydra" / "overrides.yaml").write_text(overrides)
     text = write_report([tmp_path], None)
-    assert "| MountainCar-v0 | intrinsic | update | experiment=None | 2000 ep | 1/1 = 100%" in text
+    assert "| MountainCar-v0 | intrinsic | update | – | 2000 ep | 1/1 = 100%" in text
     assert "| MountainCar-v0 | intrinsic | update | experiment=paper | 2000 ep | 1/1 = 100%" in text
 
 
@@ -130,3 +130,17 @@ def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
     (path / "config.yaml").write_text((path / "config.yaml").read_text() + "novelty:\n  name: rnd\n")
     row = next(line for line in write_report([tmp_path], None).splitlines() if line.startswith("| Mountain"))
     assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in row
+
+
+def test_labels_show_only_what_differs_from_the_defaults_of_the_runs_groups(tmp_path):
+    for name, detector, window in [("ae", "autoencoder", "null"), ("rnd", "rnd", 25600), ("rnd_all", "rnd", "null")]:
+        path = _run_dir(tmp_path, name, summary=_summary(True, 10, 100, -100.0))
+        (path / "config.yaml").write_text(
+            (path / "config.yaml").read_text() + f"novelty:\n  name: {detector}\n  stats_window: {window}\n")
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(
+            f"- novelty={detector}\n" + ("- novelty.stats_window=null\n" if name == "rnd_all" else ""))
+    labels = [line.split(" | ")[3] for line in write_report([tmp_path], None).splitlines()
+              if line.startswith("| Mountain")]
+    # rnd forgets by default (stats_window=25600), the autoencoder does not
+    assert sorted(labels) == ["novelty=rnd", "novelty=rnd, novelty.stats_window=None", "–"]

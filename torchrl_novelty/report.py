@@ -115,7 +115,8 @@ def _overridden(run_dir: Path) -> set[str]:
 
 #: The app's config dir, for the defaults of keys that older runs' configs lack.
 _CONF = Path(__file__).resolve().parents[1] / "conf"
-_GROUPS = ("env", "reward", "novelty", "timing", "experiment")
+_GROUPS = ("env", "reward", "novelty", "timing")  # in the defaults list of conf/config.yaml
+_ADDED_GROUPS = ("experiment",)  # chosen with +group=option
 
 
 @functools.lru_cache(maxsize=None)
@@ -134,6 +135,24 @@ def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
         return None
 
 
+def _choices(record: RunRecord) -> dict[str, str]:
+    """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
+    pairs = (item.split("=", 1) for item in _overrides(record.path))
+    return {key.lstrip("+~"): value for key, value in pairs}
+
+
+def _as_text(value: Any) -> str:
+    return str(value.get("name", value) if isinstance(value, DictConfig) else value)
+
+
+def _today(choices: dict[str, str], key: str) -> str:
+    """``key``'s value in today's config composed with these group choices."""
+    groups = tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUPS]
+                          + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
+    defaults = _default_config(groups)
+    return _as_text(None if defaults is None else OmegaConf.select(defaults, key))
+
+
 def _value(record: RunRecord, key: str) -> str:
     """``key``'s value in the run's resolved config (a config group reads as its ``name``).
 
@@ -143,14 +162,23 @@ def _value(record: RunRecord, key: str) -> str:
     key does not split old runs from new ones.
     """
     value = OmegaConf.select(record.config, key, default=_ABSENT)
-    if value is _ABSENT:
-        overrides = dict(item.split("=", 1) for item in _overrides(record.path))
-        overrides = {name.lstrip("+~"): choice for name, choice in overrides.items()}
-        if key in overrides:
-            return overrides[key]
-        defaults = _default_config(tuple(sorted(f"{k}={v}" for k, v in overrides.items() if k in _GROUPS)))
-        value = None if defaults is None else OmegaConf.select(defaults, key)
-    return str(value.get("name", value) if isinstance(value, DictConfig) else value)
+    if value is not _ABSENT:
+        return _as_text(value)
+    choices = _choices(record)
+    return choices[key] if key in choices else _today(choices, key)
+
+
+def _label(record: RunRecord, keys: list[str]) -> str:
+    """``key=value`` for each of ``keys`` whose value is not the default for the run's groups."""
+    choices = _choices(record)
+    parts = []
+    for key in keys:
+        value = _value(record, key)
+        # the default of a group itself is its choice in the base config, not the run's
+        default = _today({k: v for k, v in choices.items() if k != key}, key)
+        if value != default:
+            parts.append(f"{key}={value}")
+    return ", ".join(parts)
 
 
 def _differing(records: list[RunRecord]) -> list[str]:
@@ -265,8 +293,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
     differing = _differing(records)
     groups: dict[tuple[str, str, str, str], list[RunRecord]] = defaultdict(list)
     for record in records:
-        extra = ", ".join(f"{key}={_value(record, key)}" for key in differing)
-        groups[(record.env, record.reward, record.timing, extra)].append(record)
+        groups[(record.env, record.reward, record.timing, _label(record, differing))].append(record)
     lines = [
         f"# {title}",
         "",
