@@ -121,7 +121,7 @@ def main() -> None:
         f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}"
         f"{'' if args.out == OUT else f' --out {args.out}'}`",
         f"Machine: {platform.processor() or platform.machine()}, {_cpu_model()}; torch {torch.__version__}, "
-        f"python {platform.python_version()}.",
+        f"python {platform.python_version()}; commit {git_commit()}.",
         f"Each number: median of {args.repeats} runs of {args.frames} frames (256 warm-up frames without updates "
         "included), each run a fresh process; implementations interleaved. SB3 runs DQN (no dueling, "
         "epsilon-greedy, no novelty) on the extrinsic reward only.",
@@ -169,7 +169,8 @@ def knob_effects(args: argparse.Namespace) -> None:
     out = args.out if args.out != OUT else OUT.with_name("throughput_knobs.md")
     lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
              f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
-             f"--envs {' '.join(args.envs)}`; {_cpu_model()}; 1 torch thread; median of {args.repeats}, interleaved.",
+             f"--envs {' '.join(args.envs)}`; {_cpu_model()}; commit {git_commit()}; 1 torch thread; "
+             f"median of {args.repeats}, interleaved.",
              "", "| env | knob | fps | ratio to defaults |", "|---|---|---|---|"]
     for env_id in args.envs:
         runs = {name: [] for name in KNOBS}
@@ -183,6 +184,14 @@ def knob_effects(args: argparse.Namespace) -> None:
             lines.append(row)
     out.write_text("\n".join(lines) + "\n")
     print(f"wrote {out}")
+
+
+def git_commit() -> str:
+    """The checkout's short commit hash, with ``+changes`` when the tree differs from it."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=False).stdout.strip()
+
+    return (git("rev-parse", "--short", "HEAD") or "unknown") + ("+changes" if git("status", "--porcelain", "-uno") else "")
 
 
 def _cpu_model() -> str:
