@@ -66,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Two training jobs on two cores (joblib launcher) against one",
         "",
         f"Command: `python benchmarks/parallel_scaling.py --env {args.env} --frames {args.frames} "
-        f"--repeats {args.repeats}`; commit {git_commit()}; {os.cpu_count()} cores; each job 1 torch thread, {args.frames} frames "
-        "at the paper's settings; wall time of the whole sweep process; median of the repeats.",
+        f"--repeats {args.repeats}`; commit {git_commit()}; {os.cpu_count()} cores; each job 1 torch thread, "
+        f"{args.frames} frames at the paper's settings; wall time of the whole sweep process; median of the repeats.",
         "",
         "| jobs | wall s (median) | all repeats | runs per hour |",
         "|---|---|---|---|",
