@@ -3,6 +3,7 @@ import itertools
 import pytest
 import torch
 from hydra.errors import MissingConfigException
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from conftest import TINY, make_config
@@ -178,3 +179,9 @@ def test_rnd_reward_statistics_forget_by_default_and_the_autoencoders_do_not():
     assert build(make_config("env=acrobot", "novelty=rnd", *TINY)).novelty.stats_window == 25600
     assert build(make_config("env=acrobot", *TINY)).novelty.stats_window is None
     assert build(make_config("env=acrobot", "novelty.stats_window=512", *TINY)).novelty.stats_window == 512
+
+
+def test_a_config_saved_before_perf_precision_existed_still_validates():
+    saved = OmegaConf.to_container(make_config("env=acrobot", *TINY))
+    del saved["perf"]["precision"]
+    validate(OmegaConf.create(saved))  # as resume reads it from last.pt

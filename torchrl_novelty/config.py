@@ -112,7 +112,8 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "timing.detector_step_first", lambda v: isinstance(v, bool), "true or false")
 
     _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
-    _require(cfg, "perf.precision", lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
+    # None: a config saved before the key existed (resumed), which trained in fp32
+    _require(cfg, "perf.precision", lambda v: v is None or v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
 
     backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
     package = LOGGERS[backend]
