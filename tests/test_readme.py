@@ -11,7 +11,8 @@ def test_readme_python_example_runs(capsys):
     assert blocks
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {})
-    out = capsys.readouterr().out.splitlines()
+    # torchrl's logger prints to stdout when a test alone is the first to import it
+    out = [line for line in capsys.readouterr().out.splitlines() if "[torchrl]" not in line]
     assert out == ["torch.Size([100, 1])", "torch.Size([32, 1])"]
 
 
