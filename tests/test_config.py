@@ -8,7 +8,7 @@ from tensordict import TensorDict
 
 from conftest import TINY, make_config
 from torchrl_novelty.builders import build
-from torchrl_novelty.config import ConfigError, validate
+from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
 from torchrl_novelty.transforms import NoveltyReward
 
 ENVS = ("cartpole", "acrobot", "mountaincar", "lunarlander")
@@ -44,7 +44,7 @@ def test_every_combination_composes_and_builds(env, reward, timing):
     assert td["next", "reward"].shape == (3, 1)
     has_novelty = reward != "extrinsic"
     assert (parts.novelty is not None) == has_novelty
-    assert ("intrinsic_reward" in td["next"].keys()) == has_novelty
+    assert ("intrinsic_reward" in td["next"].keys()) == (has_novelty and timing == "stored")
     in_buffer = any(isinstance(t, NoveltyReward) for t in parts.buffer.transform)
     assert in_buffer == (has_novelty and timing == "update")
     assert parts.dqn_loss.mode == reward
@@ -108,16 +108,23 @@ def test_build_rejects_a_continuous_env_before_training():
         validate(make_config("env=gym", "env.id=MountainCarContinuous-v0"))
 
 
-def test_update_timing_keeps_a_frozen_measuring_copy_in_the_env():
+def test_update_timing_scores_episodes_with_a_frozen_copy_and_no_reward_in_the_env():
     parts = build(make_config("env=cartpole", *TINY))
-    in_env = [t for t in parts.env.transform if isinstance(t, NoveltyReward)][0]
-    assert in_env.frozen and not parts.novelty.frozen
-    assert in_env.detector is parts.novelty.detector
-    before = int(parts.novelty.count)
-    parts.env.rollout(5, parts.policy)
-    assert int(parts.novelty.count) == before  # collection does not move the stats in this timing
+    assert not [t for t in parts.env.transform if isinstance(t, NoveltyReward)]
+    assert "intrinsic_reward" not in parts.env.rollout(5, parts.policy)["next"].keys()
+    scorer = parts.episode_scorer
+    assert scorer.frozen and not parts.novelty.frozen and scorer.detector is parts.novelty.detector
     parts.novelty(TensorDict({("next", "observation"): torch.zeros(3, 4)}, batch_size=[3]))
-    assert int(in_env.count) == before + 3  # ... but they are shared
+    assert int(scorer.count) == 3  # the statistics are shared ...
+    scorer.intrinsic_reward(torch.zeros(5, 4))
+    assert int(parts.novelty.count) == 3  # ... and scoring does not move them
+
+
+def test_stored_timing_computes_the_reward_in_the_env():
+    parts = build(make_config("env=cartpole", "timing=stored", *TINY))
+    assert parts.episode_scorer is None
+    td = parts.env.rollout(5, parts.policy)
+    assert int(parts.novelty.count) == 5 and td["next", "intrinsic_reward"].shape == (5, 1)
 
 
 def test_logger_backend_without_its_package_says_what_to_install(monkeypatch):
@@ -181,7 +188,13 @@ def test_rnd_reward_statistics_forget_by_default_and_the_autoencoders_do_not():
     assert build(make_config("env=acrobot", "novelty.stats_window=512", *TINY)).novelty.stats_window == 512
 
 
-def test_a_config_saved_before_perf_precision_existed_still_validates():
-    saved = OmegaConf.to_container(make_config("env=acrobot", *TINY))
-    del saved["perf"]["precision"]
-    validate(OmegaConf.create(saved))  # as resume reads it from last.pt
+def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
+    saved = OmegaConf.to_container(make_config("env=acrobot", "novelty=rnd", *TINY))
+    del saved["perf"]["precision"], saved["novelty"]["stats_window"]
+    with pytest.raises(ConfigError, match="perf.precision"):
+        validate(OmegaConf.create(saved))
+    cfg = with_legacy_defaults(OmegaConf.create(saved))  # as resume reads it from last.pt
+    validate(cfg)
+    assert cfg.perf.precision == "fp32"
+    assert cfg.novelty.stats_window is None  # all-time stats, as rnd ran then; today's rnd default is 25600
+    assert build(cfg).novelty.stats_window is None

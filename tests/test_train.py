@@ -100,9 +100,9 @@ def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_
 
     original = train_module._update
 
-    def spy(parts, cfg, progress):
+    def spy(parts, settings, progress):
         seen["stored"] = ("next", "intrinsic_reward") in parts.buffer.storage[:1].keys(True)
-        return original(parts, cfg, progress)
+        return original(parts, settings, progress)
 
     monkeypatch.setattr(train_module, "_update", spy)
     train(tiny_cfg("budget.max_episodes=2", f"timing={timing}"), tmp_path)
@@ -180,3 +180,21 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     monkeypatch.undo()
     summary = train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
+
+
+def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(tiny_cfg, tmp_path):
+    from torchrl_novelty.builders import build
+    from torchrl_novelty.train import _episode_intrinsic_score
+
+    parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
+    episodes = [parts.env.rollout(10, parts.policy, break_when_any_done=False) for _ in range(2)]
+    for td in episodes:
+        parts.buffer.extend(td)  # 20 frames into 16 slots: the second episode wraps around
+    count = int(parts.novelty.count)
+    expected = parts.episode_scorer.intrinsic_reward(episodes[1]["next", "observation"]).sum().item()
+    assert _episode_intrinsic_score(parts, frames_end=20, length=10) == pytest.approx(expected)
+    assert int(parts.novelty.count) == count  # scoring does not move the statistics
+
+    summary = train(tiny_cfg("budget.max_episodes=2"), tmp_path)
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert summary["episodes"] == 2 and all(float(r["intrinsic_score"]) >= 0 for r in rows)

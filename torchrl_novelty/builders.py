@@ -10,7 +10,6 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
-from torchrl.objectives import SoftUpdate
 
 from torchrl_novelty.detectors import (
     AutoEncoder,
@@ -21,7 +20,7 @@ from torchrl_novelty.detectors import (
 )
 from torchrl_novelty.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate, NoveltyLoss
 from torchrl_novelty.transforms import NoveltyReward
 
 __all__ = ["Components", "build", "components_state", "load_components_state", "make_actor", "make_detector"]
@@ -32,9 +31,10 @@ class Components:
     """Everything a training run is made of.
 
     ``novelty`` is the transform that computes the rewards used for learning:
-    in the env when ``timing=stored``, in the replay buffer when ``timing=update``
-    (the env then holds a frozen clone that only measures the episode's
-    intrinsic score). It is ``None`` for ``reward=extrinsic``.
+    in the env when ``timing=stored``, in the replay buffer when ``timing=update``.
+    With ``timing=update`` the env computes no reward; ``episode_scorer``, a
+    frozen clone sharing the detector and statistics, scores each finished
+    episode's next states in one batch. Both are ``None`` for ``reward=extrinsic``.
     """
 
     env: TransformedEnv
@@ -42,13 +42,14 @@ class Components:
     exploration: BoltzmannExploration
     policy: TensorDictSequential
     dqn_loss: DualRewardDQNLoss
-    target_updater: SoftUpdate
+    target_updater: ForeachSoftUpdate
     dqn_optimizer: torch.optim.Optimizer
     buffer: TensorDictReplayBuffer
     threshold: float
     novelty: NoveltyReward | None = None
     novelty_loss: NoveltyLoss | None = None
     novelty_optimizer: torch.optim.Optimizer | None = None
+    episode_scorer: NoveltyReward | None = None
 
 
 def make_detector(cfg: DictConfig, n_features: int) -> NoveltyDetector:
@@ -91,14 +92,11 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         n_features = probe.observation_space.shape[0]
         probe.close()
         detector = make_detector(cfg, n_features).to(device)
-        # .get: the configs of runs saved before stats_window existed lack it
         novelty = NoveltyReward(
-            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.get("stats_window"),
+            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.stats_window,
             from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
         ).to(device)
-    in_env = novelty
-    if novelty is not None and cfg.timing.name == "update":
-        in_env = novelty.clone().freeze()
+    in_env = novelty if cfg.timing.name == "stored" else None
     env = make_env(env_id, seed=cfg.seed, novelty=in_env, episode=first_episode, device=cfg.device)
 
     actor = make_actor(cfg, env).to(device)
@@ -128,19 +126,21 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         exploration=exploration,
         policy=TensorDictSequential(actor, exploration),
         dqn_loss=dqn_loss,
-        target_updater=SoftUpdate(dqn_loss, tau=cfg.agent.tau),
+        target_updater=ForeachSoftUpdate(dqn_loss, tau=cfg.agent.tau),
         dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr, fused=cfg.perf.fused_adam),
         buffer=buffer,
         threshold=env_threshold(env_id, cfg.env.threshold),
     )
     if cfg.agent.target_init == "independent":  # the authors' target: its own random initialisation
-        fresh = make_actor(cfg, env).to(device)  # (after SoftUpdate, whose constructor copies online -> target)
+        fresh = make_actor(cfg, env).to(device)  # (after the updater, whose constructor copies online -> target)
         with torch.no_grad():
             dqn_loss.target_value_network_params.update_(TensorDict.from_module(fresh.q_network))
     if novelty is not None:
         if cfg.timing.name == "update" and not cfg.timing.detector_step_first:
             buffer.append_transform(novelty)  # else the training loop scores each batch after the detector step
         parts.novelty = novelty
+        if cfg.timing.name == "update":
+            parts.episode_scorer = novelty.clone().freeze()
         parts.novelty_loss = NoveltyLoss(novelty.detector)
         trainable = [p for p in novelty.detector.parameters() if p.requires_grad]
         if trainable:  # a counting detector has nothing to optimise

@@ -11,13 +11,18 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ConfigError", "validate", "NOVELTY_DETECTORS", "TIMINGS", "LOGGERS"]
+__all__ = ["ConfigError", "validate", "with_legacy_defaults", "LEGACY_DEFAULTS", "NOVELTY_DETECTORS", "TIMINGS",
+           "LOGGERS"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
 PRECISIONS = ("fp32", "bf16")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
+#: Keys added after runs were saved with this package, each with the value that does what the code
+#: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
+LEGACY_DEFAULTS = {"novelty.stats_window": None, "perf.precision": "fp32"}
+_ABSENT = object()
 
 
 class ConfigError(ValueError):
@@ -52,6 +57,26 @@ def _is_int(value: Any) -> bool:
 
 def _positive_ints(value: Any) -> bool:
     return all(_is_int(v) and v >= 1 for v in value)
+
+
+def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
+    """A copy of ``cfg`` with each key of :data:`LEGACY_DEFAULTS` it lacks set to its legacy value.
+
+    A config saved by an older version (a resumed ``last.pt``, an old run dir in a
+    report) then reads as what that version ran.
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> old = OmegaConf.create({"novelty": {"name": "rnd"}, "perf": {"fused_adam": True}})
+        >>> cfg = with_legacy_defaults(old)
+        >>> cfg.novelty.stats_window is None, cfg.perf.precision, "precision" in old.perf
+        (True, 'fp32', False)
+    """
+    cfg = cfg.copy()
+    for key, value in LEGACY_DEFAULTS.items():
+        if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
+            OmegaConf.update(cfg, key, value, force_add=True)
+    return cfg
 
 
 def validate(cfg: DictConfig) -> None:
@@ -112,8 +137,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "timing.detector_step_first", lambda v: isinstance(v, bool), "true or false")
 
     _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
-    # None: a config saved before the key existed (resumed), which trained in fp32
-    _require(cfg, "perf.precision", lambda v: v is None or v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
+    _require(cfg, "perf.precision", lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
 
     backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
     package = LOGGERS[backend]

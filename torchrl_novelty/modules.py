@@ -263,8 +263,9 @@ class BoltzmannExploration(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         action_value = tensordict.get(self.in_keys[0])
         if exploration_type() in (ExplorationType.RANDOM, None):
-            logits = action_value / self.temperature
-            index = torch.distributions.Categorical(logits=logits).sample()
+            probs = torch.softmax(action_value / self.temperature, dim=-1)
+            # what Categorical(logits).sample() draws, without its per-call argument checks
+            index = torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1).reshape(probs.shape[:-1])
         else:
             index = action_value.argmax(dim=-1)
         if isinstance(self.action_spec, OneHot):

@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from torchrl_novelty.config import ConfigError, validate
+from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter
 from torchrl_novelty.signals import StopRequest
 
@@ -64,54 +64,86 @@ def _optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, clip: 
     optimizer.step()
 
 
-def _update(parts: Components, cfg: DictConfig, progress: Progress) -> dict[str, float]:
+@dataclass(frozen=True)
+class _UpdateSettings:
+    """What an update needs from the config, read once before the loop."""
+
+    autocast: torch.autocast  # perf.precision=bf16: the networks' matmuls in bfloat16
+    dqn_clip: float
+    novelty_clip: float
+    score_after_detector_step: bool  # timing.detector_step_first: the authors' order
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> _UpdateSettings:
+        bf16 = cfg.perf.precision == "bf16"
+        return cls(
+            autocast=torch.autocast(torch.device(cfg.device).type, dtype=torch.bfloat16, enabled=bf16),
+            dqn_clip=cfg.agent.grad_clip,
+            novelty_clip=cfg.novelty.grad_clip,
+            score_after_detector_step=cfg.timing.name == "update" and cfg.timing.detector_step_first,
+        )
+
+
+def _update(parts: Components, settings: _UpdateSettings, progress: Progress) -> dict[str, float]:
     """One gradient step of the detector and one of the Q-network on a sampled batch."""
     batch = parts.buffer.sample()  # timing=update: NoveltyReward recomputes the reward here ...
     losses = {}
-    # perf.precision=bf16: the networks' matmuls in bfloat16; rewards, Q targets and losses stay fp32
-    bf16 = cfg.perf.get("precision") == "bf16"  # .get: older runs' configs lack the key
-    autocast = torch.autocast(torch.device(cfg.device).type, dtype=torch.bfloat16, enabled=bf16)
+    # rewards, Q targets and losses stay fp32 under a bf16 autocast
     if parts.novelty is not None:
-        with autocast:
+        with settings.autocast:
             loss_novelty = parts.novelty_loss(batch)["loss_novelty"].float()
         _check_finite(loss_novelty, "loss_novelty", progress)
         if parts.novelty_optimizer is not None:
-            _optimizer_step(parts.novelty_optimizer, loss_novelty, cfg.novelty.grad_clip)
+            _optimizer_step(parts.novelty_optimizer, loss_novelty, settings.novelty_clip)
         losses["loss_novelty"] = loss_novelty.item()
-        if cfg.timing.name == "update" and cfg.timing.detector_step_first:
-            parts.novelty(batch)  # ... or here, after the detector's step (the authors' order)
+        if settings.score_after_detector_step:
+            parts.novelty(batch)  # ... or here, after the detector's step
         _check_finite(batch["next", "intrinsic_reward"], "intrinsic reward", progress)
-    with autocast:
+    with settings.autocast:
         loss_dqn = parts.dqn_loss(batch)["loss"]
     _check_finite(loss_dqn, "loss_dqn", progress)
-    _optimizer_step(parts.dqn_optimizer, loss_dqn, cfg.agent.grad_clip)
+    _optimizer_step(parts.dqn_optimizer, loss_dqn, settings.dqn_clip)
     parts.target_updater.step()
     progress.updates += 1
     losses["loss_dqn"] = loss_dqn.item()
     return losses
 
 
-def _finished_episodes(batch: TensorDictBase, frames_before: int) -> list[dict[str, Any]]:
-    """One partial metrics row per episode that ended in ``batch``."""
+def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: int) -> list[dict[str, Any]]:
+    """One partial metrics row per episode that ended in ``batch`` (already in the buffer)."""
     nxt = batch["next"]
     rows = []
     for i in nxt["done"].reshape(-1).nonzero().reshape(-1).tolist():
-        rows.append({
-            "frames": frames_before + i + 1,
-            "length": int(nxt["step_count"][i]),
-            "score": float(nxt["episode_reward"][i]),
-            "intrinsic_score": float(nxt["episode_intrinsic_reward"][i])
-            if "episode_intrinsic_reward" in nxt.keys() else None,
-        })
+        frames_end, length = frames_before + i + 1, int(nxt["step_count"][i])
+        if parts.episode_scorer is not None:
+            intrinsic_score = _episode_intrinsic_score(parts, frames_end, length)
+        elif "episode_intrinsic_reward" in nxt.keys():
+            intrinsic_score = float(nxt["episode_intrinsic_reward"][i])
+        else:
+            intrinsic_score = None
+        rows.append({"frames": frames_end, "length": length, "score": float(nxt["episode_reward"][i]),
+                     "intrinsic_score": intrinsic_score})
     return rows
+
+
+def _episode_positions(parts: Components, frames_end: int, length: int) -> torch.Tensor:
+    """Where the last ``length`` frames before ``frames_end`` sit in the buffer (frame k at k % capacity)."""
+    return torch.arange(frames_end - length, frames_end) % parts.buffer.storage.max_size
+
+
+def _episode_intrinsic_score(parts: Components, frames_end: int, length: int) -> float:
+    """timing=update: the episode's next states, scored in one batch by the detector as it is now."""
+    positions = _episode_positions(parts, frames_end, min(length, parts.buffer.storage.max_size))
+    next_obs = parts.buffer.storage[positions]["next", "observation"]
+    return parts.episode_scorer.intrinsic_reward(next_obs).sum().item()
 
 
 def _winning_and_other_states(
     parts: Components, frames_end: int, length: int, seed: int, n_other: int = 2000
 ) -> dict[str, torch.Tensor]:
     """The winning episode's observations and a sample of those seen before it (for latent plots)."""
-    capacity = parts.buffer.storage.max_size  # frame k was written at k % capacity
-    winning = torch.arange(frames_end - length, frames_end) % capacity
+    capacity = parts.buffer.storage.max_size
+    winning = _episode_positions(parts, frames_end, length)
     first_kept = max(0, frames_end - capacity)
     n_before = frames_end - length - first_kept
     generator = torch.Generator().manual_seed(seed)
@@ -134,7 +166,7 @@ def _resumed_config(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, Path, d
     checkpoint = load_checkpoint(run_dir / "last.pt")
     if checkpoint.get("kind") != "training":
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
-    saved = OmegaConf.create(checkpoint["config"])
+    saved = with_legacy_defaults(OmegaConf.create(checkpoint["config"]))
     saved.resume = None
     return saved, run_dir, checkpoint
 
@@ -197,6 +229,9 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     if updates_per_batch is None:
         updates_per_batch = cfg.collector.frames_per_batch
     max_frames = cfg.budget.max_frames or float("inf")
+    max_episodes, batch_size = cfg.budget.max_episodes, cfg.buffer.batch_size
+    checkpoint_every = cfg.logger.checkpoint_every
+    settings = _UpdateSettings.from_config(cfg)
     episode_losses: dict[str, list[float]] = {"loss_dqn": [], "loss_novelty": []}
     winning_score = None
     stored_keys = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated")]
@@ -229,13 +264,13 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                 progress.frames += batch.numel()
 
                 # Learn: one detector step and one Q step per frame (paper), once the buffer holds a batch.
-                if len(parts.buffer) >= cfg.buffer.batch_size:
+                if len(parts.buffer) >= batch_size:
                     for _ in range(updates_per_batch):
-                        for key, value in _update(parts, cfg, progress).items():
+                        for key, value in _update(parts, settings, progress).items():
                             episode_losses[key].append(value)
 
                 # Log each finished episode and apply the stop rule.
-                for row in _finished_episodes(batch, frames_before):
+                for row in _finished_episodes(parts, batch, frames_before):
                     progress.episode += 1
                     elapsed = wall_before + time.perf_counter() - start
                     row.update(
@@ -262,13 +297,13 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                             "states": _winning_and_other_states(parts, row["frames"], row["length"], cfg.seed),
                         })
                         break
-                    if progress.episode >= cfg.budget.max_episodes:
+                    if progress.episode >= max_episodes:
                         progress.stop_reason = "max_episodes"
                         break
                     if stop.requested:
                         progress.stop_reason = "interrupted"
                         break
-                    if cfg.logger.checkpoint_every and progress.episode % cfg.logger.checkpoint_every == 0:
+                    if checkpoint_every and progress.episode % checkpoint_every == 0:
                         save_last()
                 if progress.stop_reason is None and progress.frames >= max_frames:
                     progress.stop_reason = "max_frames"
