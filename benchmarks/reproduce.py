@@ -57,8 +57,8 @@ def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: lis
     status = _status(run_dir)
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
-    if status == "resumable":
-        args = [f"resume={run_dir}"]
+    if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
+        args = [f"resume={run_dir}", "hydra.output_subdir=null"]
     else:
         args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"novelty={novelty}", f"seed={seed}",
                 "logger.progress=false", "logger.backend=none", *extra]

@@ -1,5 +1,8 @@
 """Per-episode metrics: ``metrics.csv`` and ``timing.csv`` in the run dir, plus a TorchRL logger.
 
+``intrinsic_score`` is the episode's sum of intrinsic rewards: as stored with
+``timing=stored``; with ``timing=update`` its next states scored in one batch, with
+frozen statistics, by the detector as it is when the episode ends.
 ``metrics.csv`` holds only what the seed determines (same seed and threads give
 the same file); wall-clock numbers go to ``timing.csv``. Both are flushed every
 episode, so a killed run keeps every finished episode.

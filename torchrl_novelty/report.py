@@ -27,6 +27,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_novelty.config import with_legacy_defaults
+
 __all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
@@ -69,9 +71,16 @@ class RunRecord:
     timing: str
     seed: int
     config: Any = field(default=None, repr=False)
-    overridden: set[str] = field(default_factory=set)
+    #: the command-line overrides (``.hydra/overrides.yaml``) as ``{key: value}``, without ``+``/``~``
+    choices: dict[str, str] = field(default_factory=dict)
     summary: dict[str, Any] | None = None
     evaluation: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def overridden(self) -> set[str]:
+        """The keys the run overrode on the command line, minus non-grouping ones."""
+        return {key for key in self.choices
+                if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
 
     @property
     def finished(self) -> bool:
@@ -85,11 +94,11 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
         for config_path in sorted(Path(root).rglob("config.yaml")):
             if config_path.parent.name == ".hydra":
                 continue
-            cfg = OmegaConf.load(config_path)
+            cfg = with_legacy_defaults(OmegaConf.load(config_path))
             summary_path = config_path.parent / "summary.json"
             records.append(RunRecord(
                 path=config_path.parent, env=cfg.env.id, reward=cfg.reward.mode,
-                timing=cfg.timing.name, seed=cfg.seed, config=cfg, overridden=_overridden(config_path.parent),
+                timing=cfg.timing.name, seed=cfg.seed, config=cfg, choices=_choices(config_path.parent),
                 summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
             ))
     return records
@@ -101,16 +110,11 @@ _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads
 _NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
 
 
-def _overrides(run_dir: Path) -> list[str]:
-    """The run's command-line overrides (``.hydra/overrides.yaml``), ``key=value`` items only."""
+def _choices(run_dir: Path) -> dict[str, str]:
+    """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
     path = run_dir / ".hydra" / "overrides.yaml"
-    return [item for item in OmegaConf.load(path) if "=" in item] if path.is_file() else []
-
-
-def _overridden(run_dir: Path) -> set[str]:
-    """The keys the run overrode on the command line, minus non-grouping ones."""
-    keys = {item.split("=", 1)[0].lstrip("+~") for item in _overrides(run_dir)}
-    return {key for key in keys if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
+    items = [item for item in OmegaConf.load(path) if "=" in item] if path.is_file() else []
+    return {key.lstrip("+~"): value for key, value in (item.split("=", 1) for item in items)}
 
 
 #: The app's config dir, for the defaults of keys that older runs' configs lack.
@@ -135,12 +139,6 @@ def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
         return None
 
 
-def _choices(record: RunRecord) -> dict[str, str]:
-    """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
-    pairs = (item.split("=", 1) for item in _overrides(record.path))
-    return {key.lstrip("+~"): value for key, value in pairs}
-
-
 def _as_text(value: Any) -> str:
     return str(value.get("name", value) if isinstance(value, DictConfig) else value)
 
@@ -158,19 +156,19 @@ def _value(record: RunRecord, key: str) -> str:
 
     A key the resolved config lacks is either a group merged into the root (its
     choice, e.g. ``+experiment=paper``, reads from the run's overrides) or a key
-    added after the run, which reads as today's default, so that adding a config
-    key does not split old runs from new ones.
+    added after the run. Those of :data:`~torchrl_novelty.config.LEGACY_DEFAULTS`
+    were filled in when the run was read; any other reads as today's default, so
+    that adding a config key does not split old runs from new ones.
     """
     value = OmegaConf.select(record.config, key, default=_ABSENT)
     if value is not _ABSENT:
         return _as_text(value)
-    choices = _choices(record)
-    return choices[key] if key in choices else _today(choices, key)
+    return record.choices[key] if key in record.choices else _today(record.choices, key)
 
 
 def _label(record: RunRecord, keys: list[str]) -> str:
     """``key=value`` for each of ``keys`` whose value is not the default for the run's groups."""
-    choices = _choices(record)
+    choices = record.choices
     parts = []
     for key in keys:
         value = _value(record, key)
