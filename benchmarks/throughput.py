@@ -8,8 +8,9 @@ median over ``--repeats``, the ratios, the FLOPs of one frame's updates, the
 achieved GFLOP/s against a 256x512x256 matmul measured in the same run, and each
 run's peak RSS (buffer capacity 1e6). Results go to ``benchmarks/results/throughput.md``.
 
-Example:
+Examples:
     python benchmarks/throughput.py --frames 1280 --repeats 3 --threads 1
+    git worktree add ../before HEAD~3 && python benchmarks/throughput.py --baseline ../before --no-sb3
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ CHILD = r"""
 import json, resource, sys, tempfile, torch
 torch.set_num_threads({threads})
 impl, env_id, env_name, frames, intrinsic, knobs = {args!r}
-if impl == "ours":
+if impl in ("ours", "baseline"):
     from hydra import compose, initialize_config_dir
     from torchrl_novelty.train import train
     overrides = [f"env={{env_name}}", "reward=" + ("intrinsic" if intrinsic else "extrinsic"),
@@ -61,11 +62,16 @@ print(json.dumps({{"fps": fps, "rss_mb": resource.getrusage(resource.RUSAGE_SELF
 """
 
 
-def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int, knobs: tuple = ()) -> dict:
+def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int, knobs: tuple = (),
+            baseline: Path | None = None) -> dict:
+    """One fresh-process run of ``impl``; ``baseline`` is the checkout whose package ``impl="baseline"`` runs."""
+    tree = baseline if impl == "baseline" else ROOT
     code = CHILD.format(threads=threads, args=(impl, env_id, ENVS[env_id], frames, intrinsic, list(knobs)),
-                        conf=str(ROOT / "conf"), bench=str(ROOT / "benchmarks"))
+                        conf=str(tree / "conf"), bench=str(ROOT / "benchmarks"))
     environment = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONWARNINGS": "ignore"}
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, cwd=ROOT)
+    if impl == "baseline":
+        environment["PYTHONPATH"] = str(tree)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, cwd=tree)
     if result.returncode != 0:
         raise RuntimeError(f"{impl} {env_id} failed:\n{result.stderr[-2000:]}")
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -106,6 +112,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1])
     parser.add_argument("--envs", nargs="+", default=list(ENVS))
     parser.add_argument("--no-sb3", action="store_true")
+    parser.add_argument("--baseline", type=Path, default=None,
+                        help="a checkout of another commit (git worktree add DIR COMMIT): its loop runs interleaved too")
     parser.add_argument("--out", type=Path, default=OUT, help="the results file")
     parser.add_argument("--knobs", action="store_true",
                         help="instead: the effect of each speed knob of our loop, as a ratio to its defaults")
@@ -119,6 +127,7 @@ def main() -> None:
         "",
         f"Command: `python benchmarks/throughput.py --frames {args.frames} --repeats {args.repeats} "
         f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}"
+        f"{' --no-sb3' if args.no_sb3 else ''}{'' if args.baseline is None else f' --baseline {args.baseline}'}"
         f"{'' if args.out == OUT else f' --out {args.out}'}`",
         f"Machine: {platform.processor() or platform.machine()}, {_cpu_model()}; torch {torch.__version__}, "
         f"python {platform.python_version()}; commit {git_commit()}.",
@@ -127,19 +136,24 @@ def main() -> None:
         "epsilon-greedy, no novelty) on the extrinsic reward only.",
         "",
     ]
+    if args.baseline is not None:
+        lines += [f"Baseline: our loop at commit {git_commit(args.baseline)} ({args.baseline}), in the same "
+                  "interleaving; ours/baseline > 1 means this commit is faster.", ""]
     for threads in args.threads:
         gflops = matmul_gflops(threads)
         lines += [f"## {threads} torch thread(s); fp32 256x512x256 matmul: {gflops:.1f} GFLOP/s", "",
                   "| env | reward | ours fps | plain fps | ours/plain | SB3 fps | ours/SB3 | MFLOP/frame "
-                  "| ours GFLOP/s | peak RSS ours / plain MB |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| ours GFLOP/s | peak RSS ours / plain MB |" + (" baseline fps | ours/baseline |" if args.baseline else ""),
+                  "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if args.baseline else "")]
         for env_id in args.envs:
             for intrinsic in (True, False):
-                impls = ["ours", "plain"] + ([] if args.no_sb3 or intrinsic else ["sb3"])
+                impls = (["ours", "plain"] + ([] if args.no_sb3 or intrinsic else ["sb3"])
+                         + ([] if args.baseline is None else ["baseline"]))
                 runs = {impl: [] for impl in impls}
                 for _ in range(args.repeats):
                     for impl in impls:
-                        runs[impl].append(measure(impl, env_id, args.frames, intrinsic, threads))
+                        runs[impl].append(measure(impl, env_id, args.frames, intrinsic, threads,
+                                                  baseline=args.baseline))
                 fps = {impl: statistics.median(r["fps"] for r in rs) for impl, rs in runs.items()}
                 rss = {impl: max(r["rss_mb"] for r in rs) for impl, rs in runs.items()}
                 flops = update_flops(*SIZES[env_id], intrinsic)
@@ -147,6 +161,8 @@ def main() -> None:
                 row = (f"| {env_id} | {'intrinsic' if intrinsic else 'extrinsic'} | {fps['ours']:.1f} | "
                        f"{fps['plain']:.1f} | {fps['ours'] / fps['plain']:.2f} | {sb3} | {flops / 1e6:.0f} | "
                        f"{flops * fps['ours'] / 1e9:.1f} | {rss['ours']:.0f} / {rss['plain']:.0f} |")
+                if "baseline" in fps:
+                    row += f" {fps['baseline']:.1f} | {fps['ours'] / fps['baseline']:.2f} |"
                 print(row, flush=True)
                 lines.append(row)
         lines.append("")
@@ -186,10 +202,10 @@ def knob_effects(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
-def git_commit() -> str:
+def git_commit(tree: Path = ROOT) -> str:
     """The checkout's short commit hash, with ``+changes`` when the tree differs from it."""
     def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=False).stdout.strip()
+        return subprocess.run(["git", *args], cwd=tree, capture_output=True, text=True, check=False).stdout.strip()
 
     return (git("rev-parse", "--short", "HEAD") or "unknown") + ("+changes" if git("status", "--porcelain", "-uno") else "")
 
