@@ -19,6 +19,7 @@ novelty:
   lr: 0.0003
   grad_clip: 1.0
   max_reward: 6.0
+  stats_window: null
 timing:
   name: update
   score_next_state: true
@@ -53,6 +54,7 @@ exploration:
   decay: 1.0e-05
 perf:
   fused_adam: true
+  precision: fp32
 logger:
   backend: none
   progress: false
