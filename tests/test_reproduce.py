@@ -1,0 +1,65 @@
+"""benchmarks/reproduce.py: which command each run dir gets (no training here)."""
+
+import importlib.util
+import json
+import subprocess
+
+import pytest
+
+from conftest import ROOT
+
+
+@pytest.fixture
+def reproduce(tmp_path, monkeypatch):
+    spec = importlib.util.spec_from_file_location("reproduce", ROOT / "benchmarks" / "reproduce.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(module, "ROOT", tmp_path)
+    monkeypatch.setattr(module, "RUNS", tmp_path / "runs")
+    commands = []
+
+    def fake_run(command, **kwargs):
+        commands.append(command)
+        run_dir = next(arg.split("=", 1)[1] for arg in command if arg.startswith("hydra.run.dir="))
+        summary = {"stop_reason": "solved", "episodes": 3, "frames": 300, "wall_time": 1.0}
+        (tmp_path / run_dir).mkdir(parents=True, exist_ok=True)
+        (tmp_path / run_dir / "summary.json").write_text(json.dumps(summary))
+        return subprocess.CompletedProcess(command, 0, "", "")
+
+    monkeypatch.setattr(module.subprocess, "run", fake_run)
+    module.commands = commands
+    return module
+
+
+def test_a_new_run_gets_its_cell_and_seed(reproduce, tmp_path):
+    message = reproduce._run("acrobot", "intrinsic", "update", "rnd", 3, ["budget.max_frames=100"], "window")
+    command = reproduce.commands[-1]
+    assert {"env=acrobot", "reward=intrinsic", "timing=update", "novelty=rnd", "seed=3",
+            "budget.max_frames=100"} <= set(command)
+    assert f"hydra.run.dir={tmp_path / 'runs' / 'acrobot-intrinsic-update-rnd-window' / 'seed3'}" in command
+    assert message.endswith("solved after 3 episodes, 300 frames, 1 s")
+
+
+def test_an_interrupted_run_resumes_and_keeps_its_first_overrides(reproduce, tmp_path):
+    run_dir = tmp_path / "runs" / "acrobot-intrinsic-update" / "seed0"
+    (run_dir / "buffer").mkdir(parents=True)
+    (run_dir / "last.pt").write_bytes(b"")
+    reproduce._run("acrobot", "intrinsic", "update", "autoencoder", 0, [], None)
+    command = reproduce.commands[-1]
+    assert f"resume={run_dir}" in command
+    assert "hydra.output_subdir=null" in command  # else Hydra overwrites .hydra/overrides.yaml with resume=...
+    assert not any(arg.startswith("env=") for arg in command)
+
+
+def test_a_finished_run_is_skipped(reproduce, tmp_path):
+    run_dir = tmp_path / "runs" / "acrobot-intrinsic-update" / "seed1"
+    run_dir.mkdir(parents=True)
+    (run_dir / "summary.json").write_text(json.dumps({"stop_reason": "max_frames"}))
+    assert reproduce._run("acrobot", "intrinsic", "update", "autoencoder", 1, [], None).endswith("already done")
+    assert reproduce.commands == []
+
+
+def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
+    with pytest.raises(SystemExit):
+        reproduce.main(["--env", "acrobot", "--seeds", "0", "agent.lr=1e-3"])
+    assert "give them a --tag" in capsys.readouterr().err
