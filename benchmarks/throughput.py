@@ -177,6 +177,8 @@ KNOBS = {
     "perf.precision=bf16 (autocast of the networks in the updates; not bit-identical)": ("perf.precision=bf16",),
     "collector.frames_per_batch=8 (8 updates per batch: same update ratio, policy refreshed every 8 frames)":
         ("collector.frames_per_batch=8",),
+    "perf.compile=true (torch.compile of the Q-network and the detector; compile time included)":
+        ("perf.compile=true",),
 }
 
 

@@ -78,6 +78,7 @@ def test_any_override_reaches_the_components():
     ("reward.gamma_intrinsic=0", r"reward.gamma_intrinsic must be a number in \(0, 1\]; got 0"),
     ("agent.loss_function=huber", "agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
     ("perf.precision=fp16", "perf.precision must be one of fp32, bf16; got 'fp16'"),
+    ("perf.compile=maybe", "perf.compile must be true or false; got 'maybe'"),
     ("novelty.stats_window=0", "novelty.stats_window must be null or an integer >= 1; got 0"),
     ("buffer.batch_size=0", "buffer.batch_size must be an integer >= 1; got 0"),
     ("buffer.size=10", r"buffer.size must be an integer >= buffer.batch_size \(256\); got 10"),
@@ -190,11 +191,11 @@ def test_rnd_reward_statistics_forget_by_default_and_the_autoencoders_do_not():
 
 def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
     saved = OmegaConf.to_container(make_config("env=acrobot", "novelty=rnd", *TINY))
-    del saved["perf"]["precision"], saved["novelty"]["stats_window"]
+    del saved["perf"]["precision"], saved["perf"]["compile"], saved["novelty"]["stats_window"]
     with pytest.raises(ConfigError, match="perf.precision"):
         validate(OmegaConf.create(saved))
     cfg = with_legacy_defaults(OmegaConf.create(saved))  # as resume reads it from last.pt
     validate(cfg)
-    assert cfg.perf.precision == "fp32"
+    assert cfg.perf.precision == "fp32" and cfg.perf.compile is False
     assert cfg.novelty.stats_window is None  # all-time stats, as rnd ran then; today's rnd default is 25600
     assert build(cfg).novelty.stats_window is None

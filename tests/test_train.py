@@ -198,3 +198,18 @@ def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(ti
     summary = train(tiny_cfg("budget.max_episodes=2"), tmp_path)
     rows = read_metrics(tmp_path / "metrics.csv")
     assert summary["episodes"] == 2 and all(float(r["intrinsic_score"]) >= 0 for r in rows)
+
+
+def test_compile_knob_compiles_the_networks_in_place_and_trains(tiny_cfg, tmp_path):
+    from torchrl_novelty.builders import build
+
+    cfg = tiny_cfg("budget.max_episodes=2", "perf.compile=true")
+    parts = build(cfg)
+    assert parts.actor.q_network.module._compiled_call_impl is not None
+    assert parts.novelty.detector._compiled_call_impl is not None
+    assert build(tiny_cfg()).actor.q_network.module._compiled_call_impl is None  # off by default
+    train(cfg, tmp_path)
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert rows[-1]["loss_dqn"] and torch.isfinite(torch.tensor(float(rows[-1]["loss_dqn"])))
+    # the checkpoint keys of an uncompiled run: either loads the other's checkpoint
+    assert "value_network_params.module.trunk.0.weight" in load_checkpoint(tmp_path / "last.pt")["state"]["dqn_loss"]

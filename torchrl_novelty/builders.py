@@ -135,6 +135,10 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         fresh = make_actor(cfg, env).to(device)  # (after the updater, whose constructor copies online -> target)
         with torch.no_grad():
             dqn_loss.target_value_network_params.update_(TensorDict.from_module(fresh.q_network))
+    if cfg.perf.compile:  # in place: the same modules, state_dict keys unchanged
+        actor.q_network.module.compile()  # the loss runs this very module, online and target
+        if novelty is not None:
+            novelty.detector.compile()
     if novelty is not None:
         if cfg.timing.name == "update" and not cfg.timing.detector_step_first:
             buffer.append_transform(novelty)  # else the training loop scores each batch after the detector step

@@ -21,7 +21,7 @@ PRECISIONS = ("fp32", "bf16")
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
 #: Keys added after runs were saved with this package, each with the value that does what the code
 #: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
-LEGACY_DEFAULTS = {"novelty.stats_window": None, "perf.precision": "fp32"}
+LEGACY_DEFAULTS = {"novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
 _ABSENT = object()
 
 
@@ -138,6 +138,7 @@ def validate(cfg: DictConfig) -> None:
 
     _require(cfg, "perf.fused_adam", lambda v: isinstance(v, bool), "true or false")
     _require(cfg, "perf.precision", lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}")
+    _require(cfg, "perf.compile", lambda v: isinstance(v, bool), "true or false")
 
     backend = _require(cfg, "logger.backend", lambda v: v in LOGGERS, f"one of {', '.join(LOGGERS)}")
     package = LOGGERS[backend]
