@@ -383,9 +383,8 @@ class ForeachSoftUpdate(SoftUpdate):
         keys = list(self._sources.keys(True, True))
         self._source_tensors = [self._sources.get(key).data for key in keys]
         self._target_tensors = [self._targets.get(("target_" + key[0], *key[1:])).data for key in keys]
-        self._tau = float(tau)
 
     @torch.no_grad()
     def step(self) -> None:
         """Moves every target parameter ``tau`` of the way to its source."""
-        torch._foreach_lerp_(self._target_tensors, self._source_tensors, self._tau)
+        torch._foreach_lerp_(self._target_tensors, self._source_tensors, 1 - self.eps)  # SoftUpdate's weight
