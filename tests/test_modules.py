@@ -187,11 +187,27 @@ def test_actor_and_exploration_drive_a_collector(categorical):
     env.set_seed(0)
     actor = DuelingQValueActor(DuelingQNetwork(4, 2, hidden=(16,)), env.action_spec)
     explore = BoltzmannExploration(env.action_spec)
-    collector = Collector(env, TensorDictSequential(actor, explore), frames_per_batch=20, total_frames=40)
+    collector = Collector(env, actor.exploring(explore), frames_per_batch=20, total_frames=40)
     batches = list(collector)
     collector.shutdown()
     assert len(batches) == 2
     assert env.action_spec.is_in(batches[0]["action"])
+
+
+@pytest.mark.parametrize("num_heads", [1, 2])
+def test_exploring_policy_draws_what_actor_then_exploration_draws(num_heads):
+    actor = DuelingQValueActor(DuelingQNetwork(4, 3, num_heads=num_heads), Categorical(3), beta=0.5)
+    explore = BoltzmannExploration(Categorical(3), init_temperature=0.5)
+    obs = TensorDict(observation=torch.randn(500, 4), batch_size=[500])
+    draws = []
+    for policy in (TensorDictSequential(actor, explore), actor.exploring(explore)):
+        torch.manual_seed(0)
+        draws.append(policy(obs.clone()))
+    assert torch.equal(draws[0]["action"], draws[1]["action"])
+    torch.testing.assert_close(draws[0]["action_value"], draws[1]["action_value"], rtol=0, atol=0)
+    assert "chosen_action_value" not in draws[1].keys()
+    assert draws[0]["action"].unique().numel() == 3  # it explored
+    assert set(actor.exploring(explore).parameters()) == set(actor.parameters())
 
 
 def test_actor_state_dict_holds_each_parameter_once():

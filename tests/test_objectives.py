@@ -176,6 +176,22 @@ def test_target_network_starts_as_a_copy_and_soft_updates():
     torch.testing.assert_close(target, torch.tensor(Q_EXT) + 0.01)
 
 
+def test_targets_follow_the_target_params_through_a_load_a_cast_and_a_deepcopy():
+    loss_fn = _loss("extrinsic", Q_EXT)
+    loss_fn.load_state_dict(_loss("extrinsic", [[0.0, 0.0], [5.0, 0.0]]).state_dict())
+    # online and target are now the loaded table: y0 = 1 + 0.9 * Q(s1, 0) = 5.5
+    _check(loss_fn, _batch(), [0.0, 5.0], [5.5, -1.0])
+    loss_fn = copy.deepcopy(loss_fn.to(torch.float64))
+    with torch.no_grad():  # the cast and the copy made new target tensors; change them in place
+        loss_fn.target_value_network_params.flatten_keys()["module.tables.0"].copy_(
+            torch.tensor([[0.0, 0.0], [2.0, 0.0]])
+        )
+    batch = _batch().apply(lambda t: t.double() if t.is_floating_point() else t)
+    out = loss_fn(batch)  # y0 = 1 + 0.9 * 2 = 2.8, y1 = -1
+    assert out["loss"].dtype == torch.float64
+    torch.testing.assert_close(out["loss"], torch.tensor(((0.0 - 2.8) ** 2 + (5.0 + 1.0) ** 2) / 2, dtype=torch.float64))
+
+
 def test_foreach_soft_update_matches_torchrls_soft_update_on_every_parameter():
     torch.manual_seed(0)
     actor = DuelingQValueActor(DuelingQNetwork(3, 2, hidden=(8, 4), num_heads=2), Categorical(2))

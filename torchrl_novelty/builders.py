@@ -124,7 +124,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         env=env,
         actor=actor,
         exploration=exploration,
-        policy=TensorDictSequential(actor, exploration),
+        policy=actor.exploring(exploration),
         dqn_loss=dqn_loss,
         target_updater=ForeachSoftUpdate(dqn_loss, tau=cfg.agent.tau),
         dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr, fused=cfg.perf.fused_adam),
@@ -136,7 +136,8 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         with torch.no_grad():
             dqn_loss.target_value_network_params.update_(TensorDict.from_module(fresh.q_network))
     if cfg.perf.compile:  # in place: the same modules, state_dict keys unchanged
-        actor.q_network.module.compile()  # the loss runs this very module, online and target
+        actor.q_network.module.compile()  # the loss runs this very module online, and a copy as target
+        dqn_loss.target_value_network.module.compile()
         if novelty is not None:
             novelty.detector.compile()
     if novelty is not None:

@@ -190,6 +190,30 @@ class DuelingQValueActor(TensorDictSequential):
         """The module writing the Q-values (both heads in dual mode): what the loss runs."""
         return self.module[0]
 
+    def exploring(self, exploration: TensorDictModuleBase) -> TensorDictSequential:
+        """This actor's Q-values with ``exploration`` choosing the action instead of the argmax.
+
+        The greedy choice is left out, since ``exploration`` would overwrite its
+        action. The modules are shared, not copied.
+
+        Args:
+            exploration: a module reading ``action_value`` and writing the action,
+                such as :class:`BoltzmannExploration`.
+
+        Returns:
+            a :class:`~tensordict.nn.TensorDictSequential` for a collector.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import Categorical
+            >>> actor = DuelingQValueActor(DuelingQNetwork(4, 2), Categorical(2))
+            >>> policy = actor.exploring(BoltzmannExploration(Categorical(2)))
+            >>> sorted(policy(TensorDict(observation=torch.randn(3, 4), batch_size=[3])).keys())
+            ['action', 'action_value', 'observation']
+        """
+        return TensorDictSequential(*self.module[:-1], exploration)
+
 
 class BoltzmannExploration(TensorDictModuleBase):
     """Boltzmann (softmax) exploration with a linearly annealed temperature.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -183,6 +184,27 @@ class DualRewardDQNLoss(LossModule):
         self.action_space = action_space
         q_network = getattr(value_network, "q_network", value_network)
         self.convert_to_functional(q_network, "value_network", create_target_params=True)
+        # The target parameters run in a copy of the network, bound to it when they change,
+        # instead of being swapped in with to_module at every forward (~0.1 ms each).
+        self.__dict__["_target_value_network"] = copy.deepcopy(q_network)
+        self._probe_key = next(iter(TensorDict.from_module(q_network).keys(True, True)))
+
+    @property
+    def target_value_network(self) -> TensorDictModule:
+        """A copy of the value network that runs with ``target_value_network_params``.
+
+        The parameters are bound to it again whenever the tensors held in
+        ``target_value_network_params`` are new ones (after a cast, a deepcopy, a
+        ``load_state_dict(assign=True)``); in-place updates need nothing.
+        """
+        params = self.target_value_network_params  # TorchRL warns here if no updater is associated
+        network = self.__dict__["_target_value_network"]
+        bound = network
+        for name in self._probe_key:
+            bound = getattr(bound, name)
+        if bound.data_ptr() != params.get(self._probe_key).data_ptr():
+            params.to_module(network)
+        return network
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
@@ -219,10 +241,9 @@ class DualRewardDQNLoss(LossModule):
             return q.gather(-1, action.long())
         return q.gather(-1, action.long().unsqueeze(-1))
 
-    def _run(self, params, tensordict: TensorDictBase) -> list[torch.Tensor]:
-        tensordict = tensordict.select(*self.value_network.in_keys, strict=False).copy()
-        with params.to_module(self.value_network):
-            self.value_network(tensordict)
+    def _run(self, network: TensorDictModule, tensordict: TensorDictBase) -> list[torch.Tensor]:
+        # value_network_params are value_network's own tensors, so it runs as it is
+        tensordict = network(tensordict.select(*network.in_keys, strict=False))
         return [q.float() for q in self._q_heads(tensordict)]  # fp32 targets under a bf16 autocast
 
     def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor):
@@ -254,11 +275,11 @@ class DualRewardDQNLoss(LossModule):
         next_td = tensordict.get("next")
         q_taken = [
             self._take(q, tensordict.get(keys.action))
-            for q in self._run(self.value_network_params, tensordict)
+            for q in self._run(self.value_network, tensordict)
         ]
         with torch.no_grad():
-            target_heads = self._run(self.target_value_network_params, next_td)
-            selector = self._run(self.value_network_params, next_td) if self.double_dqn else target_heads
+            target_heads = self._run(self.target_value_network, next_td)
+            selector = self._run(self.value_network, next_td) if self.double_dqn else target_heads
             next_action = self._combined(selector).argmax(dim=-1, keepdim=True)
             terminated = next_td.get(keys.terminated)
             targets = [
