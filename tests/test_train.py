@@ -200,6 +200,20 @@ def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(ti
     assert summary["episodes"] == 2 and all(float(r["intrinsic_score"]) >= 0 for r in rows)
 
 
+def test_episode_lookup_refuses_a_buffer_not_written_once_per_frame(tiny_cfg):
+    from torchrl_novelty.builders import build
+    from torchrl_novelty.train import _finished_episodes
+
+    parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
+    episode = parts.env.rollout(10, parts.policy, break_when_any_done=False)
+    episode["next", "done"][-1] = True  # the batch ends an episode
+    parts.buffer.extend(episode)
+    assert len(_finished_episodes(parts, episode, frames_before=0)) == 1
+    parts.buffer.extend(episode[:1])  # one write more than the loop counted frames
+    with pytest.raises(RuntimeError, match="counts 11 writes after 10 frames"):
+        _finished_episodes(parts, episode, frames_before=0)
+
+
 def test_compile_knob_compiles_the_networks_in_place_and_trains(tiny_cfg, tmp_path):
     from torchrl_novelty.builders import build
 

@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ConfigError", "validate", "with_legacy_defaults", "LEGACY_DEFAULTS", "NOVELTY_DETECTORS", "TIMINGS",
+__all__ = ["ABSENT", "ConfigError", "validate", "with_legacy_defaults", "LEGACY_DEFAULTS", "NOVELTY_DETECTORS", "TIMINGS",
            "LOGGERS"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
@@ -22,7 +22,8 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 #: Keys added after runs were saved with this package, each with the value that does what the code
 #: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
 LEGACY_DEFAULTS = {"novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
-_ABSENT = object()
+#: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
+ABSENT = object()
 
 
 class ConfigError(ValueError):
@@ -74,7 +75,7 @@ def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
     """
     cfg = cfg.copy()
     for key, value in LEGACY_DEFAULTS.items():
-        if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
+        if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
             OmegaConf.update(cfg, key, value, force_add=True)
     return cfg
 

@@ -27,7 +27,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.config import with_legacy_defaults
+from torchrl_novelty.config import ABSENT, with_legacy_defaults
 
 __all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
 
@@ -40,7 +40,6 @@ PAPER = {
 }
 #: The report's default heading.
 TITLE = "Reproduction of Table 3 and Table 4 on torchrl_novelty"
-_ABSENT = object()  # a config key the run's config lacks
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -160,8 +159,8 @@ def _value(record: RunRecord, key: str) -> str:
     were filled in when the run was read; any other reads as today's default, so
     that adding a config key does not split old runs from new ones.
     """
-    value = OmegaConf.select(record.config, key, default=_ABSENT)
-    if value is not _ABSENT:
+    value = OmegaConf.select(record.config, key, default=ABSENT)
+    if value is not ABSENT:
         return _as_text(value)
     return record.choices[key] if key in record.choices else _today(record.choices, key)
 

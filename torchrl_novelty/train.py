@@ -113,7 +113,10 @@ def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: 
     """One partial metrics row per episode that ended in ``batch`` (already in the buffer)."""
     nxt = batch["next"]
     rows = []
-    for i in nxt["done"].reshape(-1).nonzero().reshape(-1).tolist():
+    ended = nxt["done"].reshape(-1).nonzero().reshape(-1).tolist()
+    if ended:
+        _check_one_write_per_frame(parts, frames_before + batch.numel())
+    for i in ended:
         frames_end, length = frames_before + i + 1, int(nxt["step_count"][i])
         if parts.episode_scorer is not None:
             intrinsic_score = _episode_intrinsic_score(parts, frames_end, length)
@@ -124,6 +127,16 @@ def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: 
         rows.append({"frames": frames_end, "length": length, "score": float(nxt["episode_reward"][i]),
                      "intrinsic_score": intrinsic_score})
     return rows
+
+
+def _check_one_write_per_frame(parts: Components, frames: int) -> None:
+    """Episodes are looked up as frame k at k % capacity, which holds if every frame was written once, in order."""
+    written = parts.buffer.writer._write_count  # TorchRL's writer has no public count
+    if written != frames:
+        raise RuntimeError(
+            f"the replay buffer counts {written} writes after {frames} frames; episode states are read "
+            "as frame k at position k % capacity, so each frame must be written once, in order"
+        )
 
 
 def _episode_positions(parts: Components, frames_end: int, length: int) -> torch.Tensor:
