@@ -55,6 +55,7 @@ exploration:
 perf:
   fused_adam: true
   precision: fp32
+  compile: false
 logger:
   backend: none
   progress: false
