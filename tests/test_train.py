@@ -82,6 +82,35 @@ def test_evaluate_plays_the_winner_greedily(tmp_path):
     assert evaluate(tmp_path, episodes=3)["returns"] == result["returns"]  # greedy and seeded
 
 
+def test_evaluate_samples_at_the_winning_temperature_reproducibly(tmp_path):
+    from torchrl_novelty.evaluate import winning_temperature
+
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", "exploration.decay=0.001", *TINY)
+    train(cfg, tmp_path)
+    winner = torch.load(tmp_path / "winner.pt", weights_only=True)
+    expected = max(cfg.exploration.min_temperature, 1.0 - 0.001 * winner["frames"])
+    assert winning_temperature(winner) == pytest.approx(expected)
+    rng = torch.get_rng_state()
+    result = evaluate(tmp_path, episodes=4, temperature="winning")
+    assert torch.equal(torch.get_rng_state(), rng)  # the caller's generator is left alone
+    assert result["temperature"] == pytest.approx(expected)
+    assert result["success_rate"] == sum(r > 20 for r in result["returns"]) / 4
+    assert evaluate(tmp_path, episodes=4, temperature="winning")["returns"] == result["returns"]
+    assert evaluate(tmp_path, episodes=4, temperature=1e3)["returns"] != evaluate(tmp_path, episodes=4)["returns"]
+
+
+@pytest.mark.parametrize("temperature", [0, -1.0, "hot"])
+def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
+    with pytest.raises(ValueError, match="temperature must be None \\(greedy\\), a number > 0 or 'winning'"):
+        evaluate(tmp_path, temperature=temperature)
+
+
+def test_winning_temperature_needs_a_winner(tiny_cfg, tmp_path):
+    train(tiny_cfg("budget.max_episodes=1"), tmp_path)
+    with pytest.raises(ValueError, match="needs a winner.pt"):
+        evaluate(tmp_path / "last.pt", episodes=1, temperature="winning")
+
+
 def test_evaluate_reads_the_online_network_of_last_pt(tiny_cfg, tmp_path):
     train(tiny_cfg("budget.max_episodes=2"), tmp_path)
     result = evaluate(tmp_path / "last.pt", episodes=2)

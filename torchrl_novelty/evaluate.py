@@ -1,9 +1,11 @@
-"""Greedy evaluation of a saved policy: ``python -m torchrl_novelty.evaluate RUN_DIR [--episodes 100]``.
+"""Evaluation of a saved policy: ``python -m torchrl_novelty.evaluate RUN_DIR [--episodes 100]``.
 
 Loads ``winner.pt`` (or ``last.pt``) of a run dir, or the checkpoint file given,
-plays ``--episodes`` episodes with the greedy policy (``ExplorationType.DETERMINISTIC``)
-on fresh seeds, and prints the mean ± std of the extrinsic return and whether
-it is above the env's threshold.
+plays ``--episodes`` episodes on fresh seeds with the greedy policy
+(``ExplorationType.DETERMINISTIC``), or with ``--temperature T`` with Boltzmann
+sampling at ``T`` (``--temperature winning``: the temperature the winner was
+trained at when it won), and prints the mean ± std of the extrinsic return,
+whether it is above the env's threshold, and the share of episodes above it.
 """
 
 from __future__ import annotations
@@ -21,29 +23,57 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_novelty.builders import make_actor
 from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
 from torchrl_novelty.envs import env_threshold, make_env
+from torchrl_novelty.modules import BoltzmannExploration
 
-__all__ = ["evaluate", "main"]
+__all__ = ["evaluate", "main", "winning_temperature"]
 
 #: Offset that keeps evaluation episodes' seeds apart from the training ones.
 EVAL_SEED_OFFSET = 1_000_003
 
 
-def evaluate(path: str | Path, episodes: int = 100, seed: int | None = None) -> dict[str, Any]:
-    """Plays ``episodes`` greedy episodes with the policy saved at ``path``.
+def winning_temperature(checkpoint: dict[str, Any]) -> float:
+    """The exploration temperature at the end of the winning episode of a ``winner.pt``."""
+    if checkpoint.get("kind") != "policy":
+        raise ValueError("temperature 'winning' needs a winner.pt (a policy checkpoint)")
+    schedule = OmegaConf.create(checkpoint["config"]).exploration
+    return max(schedule.min_temperature, schedule.init_temperature - schedule.decay * checkpoint["frames"])
+
+
+def evaluate(
+    path: str | Path, episodes: int = 100, seed: int | None = None, temperature: float | str | None = None
+) -> dict[str, Any]:
+    """Plays ``episodes`` episodes with the policy saved at ``path``, greedily or at a temperature.
 
     Args:
         path: a run dir (its ``winner.pt``, else ``last.pt``) or a checkpoint file.
         episodes: number of evaluation episodes (>= 1).
         seed: seed of the evaluation episodes; defaults to the run's seed plus
             :data:`EVAL_SEED_OFFSET`, so they differ from the training episodes.
+        temperature: ``None`` for the greedy policy; a number ``> 0`` to sample
+            actions from ``softmax(Q / temperature)``; ``"winning"`` for the
+            temperature the winner was trained at (:func:`winning_temperature`).
 
     Returns:
-        ``{"checkpoint", "env", "episodes", "mean", "std", "threshold", "above_threshold", "returns"}``.
+        ``{"checkpoint", "env", "episodes", "temperature", "mean", "std", "threshold",
+        "above_threshold", "success_rate", "returns"}``: ``above_threshold`` says whether
+        the mean is above the threshold, ``success_rate`` is the share of episodes that are.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
+    if not (temperature is None or temperature == "winning"
+            or (isinstance(temperature, (int, float)) and temperature > 0)):
+        raise ValueError(f"temperature must be None (greedy), a number > 0 or 'winning'; got {temperature!r}")
     checkpoint_path = find_checkpoint(path)
     checkpoint = load_checkpoint(checkpoint_path)
+    if temperature == "winning":
+        temperature = winning_temperature(checkpoint)
+    with torch.random.fork_rng():  # building the actor and sampling actions draw from torch's generator
+        return _play(checkpoint_path, checkpoint, episodes, seed, temperature)
+
+
+def _play(
+    checkpoint_path: Path, checkpoint: dict[str, Any], episodes: int, seed: int | None, temperature: float | None
+) -> dict[str, Any]:
     cfg = OmegaConf.create(checkpoint["config"])
     seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     env = make_env(cfg.env.id, seed=seed)
@@ -55,20 +85,36 @@ def evaluate(path: str | Path, episodes: int = 100, seed: int | None = None) -> 
         prefix = "value_network_params."
         params = {k[len(prefix):]: v for k, v in checkpoint["state"]["dqn_loss"].items() if k.startswith(prefix)}
         actor.q_network.load_state_dict(params)
+    policy, exploration_type = actor, ExplorationType.DETERMINISTIC
+    if temperature is not None:
+        temperature = float(temperature)
+        policy = actor.exploring(BoltzmannExploration(
+            env.action_spec, init_temperature=temperature, min_temperature=temperature, decay=0.0))
+        exploration_type = ExplorationType.RANDOM
     returns = []
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    torch.manual_seed(seed)  # the sampled actions (inside fork_rng: the caller's generator is left alone)
+    with torch.no_grad(), set_exploration_type(exploration_type):
         for _ in range(episodes):
-            rollout = env.rollout(max_steps=10**7, policy=actor)
+            rollout = env.rollout(max_steps=10**7, policy=policy)
             returns.append(rollout["next", "reward"].sum().item())
     env.close()
     values = torch.tensor(returns)
     threshold = env_threshold(cfg.env.id, cfg.env.threshold)
     mean, std = values.mean().item(), values.std(unbiased=False).item()
     return {
-        "checkpoint": str(checkpoint_path), "env": cfg.env.id, "episodes": episodes,
+        "checkpoint": str(checkpoint_path), "env": cfg.env.id, "episodes": episodes, "temperature": temperature,
         "mean": mean, "std": std, "threshold": threshold, "above_threshold": mean > threshold,
-        "returns": returns,
+        "success_rate": (values > threshold).float().mean().item(), "returns": returns,
     }
+
+
+def _temperature(text: str) -> float | str:
+    if text == "winning":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number > 0 or 'winning'; got {text!r}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,10 +122,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("path", help="a run dir or a checkpoint file (winner.pt / last.pt)")
     parser.add_argument("--episodes", type=int, default=100, help="evaluation episodes (default 100)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the evaluation episodes")
+    parser.add_argument("--temperature", type=_temperature, default=None,
+                        help="Boltzmann temperature (> 0) or 'winning' (default: greedy)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON line")
     args = parser.parse_args(argv)
     try:
-        result = evaluate(args.path, episodes=args.episodes, seed=args.seed)
+        result = evaluate(args.path, episodes=args.episodes, seed=args.seed, temperature=args.temperature)
     except (FileNotFoundError, CheckpointError, ValueError) as err:
         sys.stderr.write(f"error: {err}\n")
         return 1
@@ -87,9 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(json.dumps(result) + "\n")
     else:
         verdict = "above" if result["above_threshold"] else "not above"
+        how = "greedy" if result["temperature"] is None else f"temperature-{result['temperature']:.4g}"
         sys.stdout.write(
-            f"{result['env']}: {result['mean']:.2f} ± {result['std']:.2f} over {result['episodes']} greedy "
-            f"episodes, {verdict} the threshold {result['threshold']:g} ({result['checkpoint']})\n"
+            f"{result['env']}: {result['mean']:.2f} ± {result['std']:.2f} over {result['episodes']} {how} "
+            f"episodes, {verdict} the threshold {result['threshold']:g}; {result['success_rate']:.0%} of the "
+            f"episodes above it ({result['checkpoint']})\n"
         )
     return 0
 

@@ -1,0 +1,81 @@
+"""Does a winner win again? Each saved winner replayed greedily and at the temperature it won at.
+
+The paper stops a run at its first training episode above the threshold and
+calls that policy able to complete the task. That episode was played with
+Boltzmann exploration, at the temperature the schedule had reached. This plays
+every ``winner.pt`` under the given cell dirs ``--episodes`` times greedily and
+``--episodes`` times at its winning temperature (fresh seeds, the same for
+both), caches each result next to the winner (``eval.json``,
+``eval_winning.json``) and writes, per cell, the share of replayed episodes above
+the threshold.
+
+Example:
+    python benchmarks/winner_replay.py benchmarks/results/runs/acrobot-intrinsic-update --episodes 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from torchrl_novelty.evaluate import evaluate
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"
+
+
+def replay(winner: Path, episodes: int, temperature: str | None) -> dict:
+    """``evaluate`` of ``winner``, cached in the run dir (greedy in ``eval.json``, as the report does)."""
+    cached = winner.parent / ("eval.json" if temperature is None else "eval_winning.json")
+    if cached.is_file():
+        result = json.loads(cached.read_text())
+        if result["episodes"] == episodes:
+            return result
+    result = evaluate(winner, episodes=episodes, temperature=temperature)
+    cached.write_text(json.dumps(result) + "\n")
+    return result
+
+
+def summarise(results: list[dict]) -> str:
+    """``share of episodes above the threshold; winners whose mean is above`` over ``results``."""
+    episodes = [r > result["threshold"] for result in results for r in result["returns"]]
+    above = sum(result["mean"] > result["threshold"] for result in results)
+    means = [result["mean"] for result in results]
+    return f"{sum(episodes) / len(episodes):.0%} | {statistics.mean(means):.1f} | {above}/{len(results)}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("cells", nargs="+", type=Path, help="cell dirs holding seed*/winner.pt")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    lines = [
+        "# Winners replayed: greedily, and at the temperature they won at", "",
+        f"Command: `python benchmarks/winner_replay.py {' '.join(str(c) for c in args.cells)} "
+        f"--episodes {args.episodes}`. Each winner plays {args.episodes} episodes on fresh seeds (the run's "
+        "seed + 1000003) greedily, and as many with Boltzmann sampling at the temperature of its winning "
+        "episode. Share: of all replayed episodes of the cell, those above the threshold; mean: of the "
+        "winners' mean returns; above: winners whose mean return is above the threshold.", "",
+        "| cell | winners | median winning T | greedy: share of episodes above | greedy: mean | greedy: winners above "
+        "| at winning T: share above | at winning T: mean | at winning T: winners above |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell in args.cells:
+        winners = sorted(cell.glob("seed*/winner.pt"))
+        if not winners:
+            continue
+        greedy = [replay(w, args.episodes, None) for w in winners]
+        warm = [replay(w, args.episodes, "winning") for w in winners]
+        median_t = statistics.median(result["temperature"] for result in warm)
+        lines.append(f"| {cell.name} | {len(winners)} | {median_t:.2f} | {summarise(greedy)} | {summarise(warm)} |")
+        print(lines[-1], flush=True)
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,45 @@
+"""benchmarks/winner_replay.py: the cached replays and the per-cell shares (no training here)."""
+
+import importlib.util
+import json
+
+import pytest
+
+from conftest import ROOT
+
+
+@pytest.fixture
+def winner_replay(monkeypatch):
+    spec = importlib.util.spec_from_file_location("winner_replay", ROOT / "benchmarks" / "winner_replay.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    calls = []
+
+    def fake_evaluate(path, episodes, temperature):
+        calls.append((path.parent.name, temperature))
+        returns = [-90.0, -120.0] if temperature is None else [-95.0, -99.0]
+        return {"episodes": episodes, "threshold": -100.0, "returns": returns, "temperature": temperature and 0.5,
+                "mean": sum(returns) / 2}
+
+    monkeypatch.setattr(module, "evaluate", fake_evaluate)
+    module.calls = calls
+    return module
+
+
+def test_summary_counts_episodes_and_winners_above_the_threshold(winner_replay):
+    results = [{"threshold": -100.0, "mean": -95.0, "returns": [-90.0, -100.0]},
+               {"threshold": -100.0, "mean": -120.0, "returns": [-99.0, -141.0]}]
+    assert winner_replay.summarise(results) == "50% | -107.5 | 1/2"
+
+
+def test_each_winner_is_replayed_once_both_ways_then_read_from_its_cache(winner_replay, tmp_path):
+    for seed in (0, 1):
+        (tmp_path / "cell" / f"seed{seed}").mkdir(parents=True)
+        (tmp_path / "cell" / f"seed{seed}" / "winner.pt").write_bytes(b"")
+    (tmp_path / "cell" / "seed2").mkdir()  # unsolved: no winner
+    out = tmp_path / "replay.md"
+    for _ in range(2):
+        winner_replay.main([str(tmp_path / "cell"), "--episodes", "2", "--out", str(out)])
+    assert winner_replay.calls == [("seed0", None), ("seed1", None), ("seed0", "winning"), ("seed1", "winning")]
+    assert json.loads((tmp_path / "cell" / "seed0" / "eval_winning.json").read_text())["temperature"] == 0.5
+    assert "| cell | 2 | 0.50 | 50% | -105.0 | 0/2 | 100% | -97.0 | 2/2 |" in out.read_text()
