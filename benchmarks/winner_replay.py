@@ -5,9 +5,9 @@ calls that policy able to complete the task. That episode was played with
 Boltzmann exploration, at the temperature the schedule had reached. This plays
 every ``winner.pt`` under the given cell dirs ``--episodes`` times greedily and
 ``--episodes`` times at its winning temperature (fresh seeds, the same for
-both), caches each result next to the winner (``eval.json``,
-``eval_winning.json``) and writes, per cell, the share of replayed episodes above
-the threshold.
+both), caches each result with its returns next to the winner
+(``replay_greedy.json``, ``replay_winning.json``) and writes, per cell, the share of
+replayed episodes above the threshold.
 
 Example:
     python benchmarks/winner_replay.py benchmarks/results/runs/acrobot-intrinsic-update --episodes 100
@@ -27,8 +27,8 @@ OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"
 
 
 def replay(winner: Path, episodes: int, temperature: str | None) -> dict:
-    """``evaluate`` of ``winner``, cached in the run dir (greedy in ``eval.json``, as the report does)."""
-    cached = winner.parent / ("eval.json" if temperature is None else "eval_winning.json")
+    """``evaluate`` of ``winner``, cached in its run dir."""
+    cached = winner.parent / f"replay_{temperature or 'greedy'}.json"
     if cached.is_file():
         result = json.loads(cached.read_text())
         if result["episodes"] == episodes:

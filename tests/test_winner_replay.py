@@ -41,5 +41,5 @@ def test_each_winner_is_replayed_once_both_ways_then_read_from_its_cache(winner_
     for _ in range(2):
         winner_replay.main([str(tmp_path / "cell"), "--episodes", "2", "--out", str(out)])
     assert winner_replay.calls == [("seed0", None), ("seed1", None), ("seed0", "winning"), ("seed1", "winning")]
-    assert json.loads((tmp_path / "cell" / "seed0" / "eval_winning.json").read_text())["temperature"] == 0.5
+    assert json.loads((tmp_path / "cell" / "seed0" / "replay_winning.json").read_text())["temperature"] == 0.5
     assert "| cell | 2 | 0.50 | 50% | -105.0 | 0/2 | 100% | -97.0 | 2/2 |" in out.read_text()
