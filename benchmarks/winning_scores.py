@@ -36,7 +36,10 @@ def crossing(metrics_csv: Path, before: int = 10) -> dict[str, float]:
 
 
 def _pearson(x: list[float], y: list[float]) -> float:
-    return statistics.correlation(x, y) if len(x) > 2 else math.nan
+    try:
+        return statistics.correlation(x, y)
+    except statistics.StatisticsError:  # fewer than 2 runs, or a constant score (CartPole's 500)
+        return math.nan
 
 
 def table(rows: list[dict[str, float]]) -> list[str]:

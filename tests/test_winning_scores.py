@@ -31,3 +31,8 @@ def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes(winning_sc
     assert "| 20–39 | 2 | -94.0 ± 1.4 | -150.0 | -110.0 |" in lines
     assert not any(line.startswith("| 40–99") for line in lines)
     assert lines[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): 0.9")
+
+
+def test_a_constant_winning_score_has_no_correlation(winning_scores):
+    rows = [{"episodes": e, "winning": 500.0, "previous_mean": 60.0, "previous_best": 100.0} for e in (300, 600, 900)]
+    assert winning_scores.table(rows)[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): nan")
