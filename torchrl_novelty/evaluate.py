@@ -18,6 +18,7 @@ from typing import Any
 
 import torch
 from omegaconf import OmegaConf
+from torchrl.data import Categorical
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.builders import make_actor
@@ -36,7 +37,11 @@ def winning_temperature(checkpoint: dict[str, Any]) -> float:
     if checkpoint.get("kind") != "policy":
         raise ValueError("temperature 'winning' needs a winner.pt (a policy checkpoint)")
     schedule = OmegaConf.create(checkpoint["config"]).exploration
-    return max(schedule.min_temperature, schedule.init_temperature - schedule.decay * checkpoint["frames"])
+    # any action spec will do: only the schedule is used
+    exploration = BoltzmannExploration(Categorical(2), init_temperature=schedule.init_temperature,
+                                       min_temperature=schedule.min_temperature, decay=schedule.decay)
+    exploration.step(checkpoint["frames"])  # the training schedule itself, not a copy of its formula
+    return exploration.temperature.item()
 
 
 def evaluate(
