@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import copy
 import time
+from typing import Callable
 
 import gymnasium as gym
 import torch
@@ -27,8 +28,12 @@ from torchrl_novelty.modules import DuelingQNetwork
 
 
 def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_size: int = 256,
-        buffer_size: int = 1_000_000) -> dict:
-    """Trains for ``frames`` env frames; returns ``{"frames", "seconds", "fps", "episodes"}``."""
+        buffer_size: int = 1_000_000, mark: Callable[[str], None] | None = None) -> dict:
+    """Trains for ``frames`` env frames; returns ``{"frames", "seconds", "fps", "episodes"}``.
+
+    ``mark(phase)``, when given, is called as each phase of a frame ends (``benchmarks/phases.py``).
+    """
+    mark = mark or (lambda phase: None)
     torch.manual_seed(seed)
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
@@ -46,6 +51,7 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
     count, mean, var = 0, 0.0, 1.0  # running stats of the novelty errors
     temperature, size, episodes = 1.0, 0, 0
     obs = torch.as_tensor(obs, dtype=torch.float32)
+    mark("setup")
     start = time.perf_counter()
     for frame in range(frames):
         with torch.no_grad():
@@ -53,6 +59,7 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
         action = int(torch.distributions.Categorical(logits=logits).sample())
         next_obs, reward, terminated, truncated, _ = env.step(action)
         next_obs = torch.as_tensor(next_obs, dtype=torch.float32)
+        mark("collect")
         i = frame % buffer_size
         storage["obs"][i], storage["next_obs"][i] = obs, next_obs
         storage["action"][i], storage["reward"][i], storage["terminated"][i] = action, reward, float(terminated)
@@ -62,6 +69,7 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
             episodes += 1
             next_obs = torch.as_tensor(env.reset()[0], dtype=torch.float32)
         obs = next_obs
+        mark("store")
 
         if size < batch_size:
             continue
@@ -76,20 +84,27 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
                 var = (var * count + b_var * b_n + delta ** 2 * count * b_n / total) / total
                 mean, count = mean + delta * b_n / total, total
                 r = ((err - mean) / max(var ** 0.5, 1e-7)).clamp(0.0, 6.0)
+        mark("sample + reward")
+        if intrinsic:
             ae_loss = F.mse_loss(detector(s), s)
+            mark("detector loss")
             ae_optim.zero_grad()
             ae_loss.backward()
             torch.nn.utils.clip_grad_norm_(detector.parameters(), 1.0)
             ae_optim.step()
+            mark("detector backward + step")
         with torch.no_grad():
             y = r + 0.99 * (1.0 - term) * target(s2).max(dim=-1, keepdim=True).values
         loss = F.smooth_l1_loss(q_net(s).gather(-1, a), y)
+        mark("DQN loss")
         q_optim.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(q_net.parameters(), 1.0)
         q_optim.step()
+        mark("DQN backward + step")
         with torch.no_grad():
             torch._foreach_lerp_(list(target.parameters()), list(q_net.parameters()), 0.01)
+        mark("target update")
     seconds = time.perf_counter() - start
     return {"frames": frames, "seconds": seconds, "fps": frames / seconds, "episodes": episodes}
 

@@ -92,11 +92,12 @@ def update_flops(n_obs: int, n_actions: int, intrinsic: bool, batch: int = 256) 
     return flops
 
 
-def matmul_gflops(threads: int) -> float:
+def matmul_gflops(threads: int, dtype: str = "float32") -> float:
+    """GFLOP/s of a 256x512x256 matmul (``F.linear``) in ``dtype``."""
     import torch
 
     torch.set_num_threads(threads)
-    a, w = torch.randn(256, 512), torch.randn(256, 512)
+    a, w = torch.randn(256, 512, dtype=getattr(torch, dtype)), torch.randn(256, 512, dtype=getattr(torch, dtype))
     for _ in range(50):
         torch.nn.functional.linear(a, w)
     start, n = time.perf_counter(), 500
@@ -185,10 +186,12 @@ KNOBS = {
 def knob_effects(args: argparse.Namespace) -> None:
     """Frames/s of our loop with each knob, interleaved, as a ratio to the defaults."""
     out = args.out if args.out != OUT else OUT.with_name("throughput_knobs.md")
+    fp32, bf16 = matmul_gflops(1), matmul_gflops(1, "bfloat16")
     lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
              f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
              f"--envs {' '.join(args.envs)}`; {_cpu_model()}; commit {git_commit()}; 1 torch thread; "
-             f"median of {args.repeats}, interleaved.",
+             f"median of {args.repeats}, interleaved. A 256x512x256 matmul: {fp32:.0f} GFLOP/s in fp32, "
+             f"{bf16:.0f} in bf16 ({bf16 / fp32:.1f}x).",
              "", "| env | knob | fps | ratio to defaults |", "|---|---|---|---|"]
     for env_id in args.envs:
         runs = {name: [] for name in KNOBS}

@@ -1,0 +1,36 @@
+"""benchmarks/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
+
+import importlib.util
+
+import torchrl_novelty.train as train_module
+from conftest import ROOT
+
+
+def _phases():
+    spec = importlib.util.spec_from_file_location("phases", ROOT / "benchmarks" / "phases.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_each_phase_of_both_loops_gets_time_and_the_table_sums_them(tmp_path):
+    phases = _phases()
+    out = tmp_path / "phases.md"
+    phases.main(["--frames", "300", "--rounds", "1", "--out", str(out)])
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in out.read_text().splitlines()
+            if line.startswith("| ") and "ms |" not in line}
+    assert list(rows) == [*phases.PHASES, "**total**"]
+    plain_free = {"loop rest"}  # the plain loop folds its bookkeeping into the phases it marks
+    for phase in phases.PHASES:
+        ours, plain = float(rows[phase][0]), float(rows[phase][1])
+        assert ours > 0, phase
+        assert plain > 0 or phase in plain_free, phase
+    total = float(rows["**total**"][0])
+    assert abs(total - sum(float(rows[phase][0]) for phase in phases.PHASES)) < 0.01
+
+
+def test_the_training_loop_is_restored_after_a_measurement():
+    phases = _phases()
+    build, step, collector = train_module.build, train_module._optimizer_step, train_module.Collector
+    phases.run_ours("cartpole", 260)
+    assert (train_module.build, train_module._optimizer_step, train_module.Collector) == (build, step, collector)
