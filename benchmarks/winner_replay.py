@@ -5,9 +5,9 @@ calls that policy able to complete the task. That episode was played with
 Boltzmann exploration, at the temperature the schedule had reached. This plays
 every ``winner.pt`` under the given cell dirs ``--episodes`` times greedily and
 ``--episodes`` times at its winning temperature (fresh seeds, the same for
-both), caches each result with its returns next to the winner
-(``replay_greedy.json``, ``replay_winning.json``) and writes, per cell, the share of
-replayed episodes above the threshold.
+both), with the cache of :func:`torchrl_novelty.evaluate.cached_evaluation`
+(the greedy one is the report's), and writes, per cell, the share of replayed
+episodes above the threshold.
 
 Example:
     python benchmarks/winner_replay.py benchmarks/results/runs/acrobot-intrinsic-update --episodes 100
@@ -20,35 +20,28 @@ import json
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.evaluate import evaluate
+from torchrl_novelty.evaluate import cached_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"
 
 
-def replay(winner: Path, episodes: int, temperature: str | None) -> dict:
-    """``evaluate`` of ``winner``, cached in its run dir."""
-    cached = winner.parent / f"replay_{temperature or 'greedy'}.json"
-    if cached.is_file():
-        result = json.loads(cached.read_text())
-        if result["episodes"] == episodes:
-            return result
-    result = evaluate(winner, episodes=episodes, temperature=temperature)
-    cached.write_text(json.dumps(result) + "\n")
-    return result
+def _solved(run: Path) -> bool:
+    summary = run / "summary.json"
+    return summary.is_file() and json.loads(summary.read_text())["solved"]
 
 
 def summarise(results: list[dict]) -> str:
-    """``share of episodes above the threshold; winners whose mean is above`` over ``results``."""
-    episodes = [r > result["threshold"] for result in results for r in result["returns"]]
+    """``share of episodes above the threshold | mean of the means | winners whose mean is above`` over ``results``."""
+    share = statistics.mean(result["success_rate"] for result in results)  # every winner plays as many episodes
     above = sum(result["mean"] > result["threshold"] for result in results)
     means = [result["mean"] for result in results]
-    return f"{sum(episodes) / len(episodes):.0%} | {statistics.mean(means):.1f} | {above}/{len(results)}"
+    return f"{share:.0%} | {statistics.mean(means):.1f} | {above}/{len(results)}"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("cells", nargs="+", type=Path, help="cell dirs holding seed*/winner.pt")
+    parser.add_argument("cells", nargs="+", type=Path, help="cell dirs holding seed* run dirs")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
@@ -64,11 +57,12 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for cell in args.cells:
-        winners = sorted(cell.glob("seed*/winner.pt"))
-        if not winners:
+        winners = [run for run in sorted(cell.glob("seed*")) if _solved(run)]
+        greedy = [cached_evaluation(run, args.episodes) for run in winners]
+        warm = [cached_evaluation(run, args.episodes, "winning") for run in winners]
+        if not winners or any(r is None or "success_rate" not in r for r in greedy + warm):  # nor on this machine
+            print(f"{cell}: skipped ({len(winners)} winners, not all replayed)", flush=True)
             continue
-        greedy = [replay(w, args.episodes, None) for w in winners]
-        warm = [replay(w, args.episodes, "winning") for w in winners]
         median_t = statistics.median(result["temperature"] for result in warm)
         lines.append(f"| {cell.name} | {len(winners)} | {median_t:.2f} | {summarise(greedy)} | {summarise(warm)} |")
         print(lines[-1], flush=True)

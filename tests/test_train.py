@@ -99,6 +99,29 @@ def test_evaluate_samples_at_the_winning_temperature_reproducibly(tmp_path):
     assert evaluate(tmp_path, episodes=4, temperature=1e3)["returns"] != evaluate(tmp_path, episodes=4)["returns"]
 
 
+def test_cached_evaluation_plays_once_and_keeps_the_result_without_returns(tmp_path, monkeypatch):
+    import torchrl_novelty.evaluate as evaluate_module
+
+    train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY), tmp_path)
+    played = []
+    monkeypatch.setattr(evaluate_module, "evaluate", lambda *a, **k: played.append(k) or evaluate(*a, **k))
+    first = evaluate_module.cached_evaluation(tmp_path, episodes=3)
+    assert "returns" not in first and json.loads((tmp_path / "eval.json").read_text()) == first
+    assert evaluate_module.cached_evaluation(tmp_path, episodes=2) == first  # enough episodes cached
+    assert evaluate_module.cached_evaluation(tmp_path, episodes=0) == first  # cache only
+    warm = evaluate_module.cached_evaluation(tmp_path, episodes=3, temperature="winning")
+    assert warm["temperature"] > 0 and (tmp_path / "eval_winning.json").is_file()
+    assert evaluate_module.cached_evaluation(tmp_path, episodes=4)["episodes"] == 4  # more episodes: played again
+    assert [k["episodes"] for k in played] == [3, 3, 4]
+    (tmp_path / "eval.json").write_text(json.dumps({k: v for k, v in first.items() if k != "success_rate"}))
+    assert "success_rate" in evaluate_module.cached_evaluation(tmp_path, episodes=3)  # an old cache is renewed
+    (tmp_path / "winner.pt").unlink()  # a clone without checkpoints: the cache as it is, or nothing
+    assert evaluate_module.cached_evaluation(tmp_path, episodes=100)["episodes"] == 3
+    assert evaluate_module.cached_evaluation(tmp_path / "elsewhere") is None
+    with pytest.raises(ValueError, match="temperature must be None \\(greedy\\) or 'winning'; got 0.5"):
+        evaluate_module.cached_evaluation(tmp_path, temperature=0.5)
+
+
 @pytest.mark.parametrize("temperature", [0, -1.0, "hot"])
 def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
     with pytest.raises(ValueError, match="temperature must be None \\(greedy\\), a number > 0 or 'winning'"):

@@ -26,7 +26,7 @@ from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_ch
 from torchrl_novelty.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration
 
-__all__ = ["evaluate", "main", "winning_temperature"]
+__all__ = ["cached_evaluation", "evaluate", "main", "winning_temperature"]
 
 #: Offset that keeps evaluation episodes' seeds apart from the training ones.
 EVAL_SEED_OFFSET = 1_000_003
@@ -74,6 +74,44 @@ def evaluate(
         temperature = winning_temperature(checkpoint)
     with torch.random.fork_rng():  # building the actor and sampling actions draw from torch's generator
         return _play(checkpoint_path, checkpoint, episodes, seed, temperature)
+
+
+def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str | None = None) -> dict[str, Any] | None:
+    """:func:`evaluate` of a run's ``winner.pt``, cached next to it without the per-episode returns.
+
+    The greedy evaluation is cached in ``eval.json``, the one at the winning
+    temperature in ``eval_winning.json``. A cache of at least ``episodes``
+    episodes is reused; ``episodes=0`` only reads the cache. Without a
+    ``winner.pt`` (an unsolved run, or a clone without checkpoints) the cache is
+    returned as it is.
+
+    Args:
+        run_dir: a run dir.
+        episodes: evaluation episodes to play when the cache has fewer.
+        temperature: ``None`` (greedy) or ``"winning"``.
+
+    Returns:
+        the result of :func:`evaluate` less ``returns``, or ``None`` when there
+        is neither a cache nor a winner.
+
+    Examples:
+        >>> import tempfile
+        >>> from torchrl_novelty.evaluate import cached_evaluation
+        >>> cached_evaluation(tempfile.mkdtemp()) is None  # no winner, no cache
+        True
+    """
+    if temperature not in (None, "winning"):
+        raise ValueError(f"temperature must be None (greedy) or 'winning'; got {temperature!r}")
+    run_dir = Path(run_dir)
+    cache = run_dir / ("eval.json" if temperature is None else "eval_winning.json")
+    cached = json.loads(cache.read_text()) if cache.is_file() else None
+    winner = run_dir / "winner.pt"
+    if not winner.is_file() or episodes <= 0 or (
+            cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
+        return cached
+    result = {k: v for k, v in evaluate(winner, episodes=episodes, temperature=temperature).items() if k != "returns"}
+    cache.write_text(json.dumps(result) + "\n")
+    return result
 
 
 def _play(

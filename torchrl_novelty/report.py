@@ -185,20 +185,10 @@ def _differing(records: list[RunRecord]) -> list[str]:
 
 
 def _evaluation(record: RunRecord, episodes: int) -> dict[str, Any] | None:
-    """Greedy evaluation of the run's winner, cached in ``eval.json`` next to it."""
-    if episodes <= 0 or not (record.path / "winner.pt").is_file():
-        cached = record.path / "eval.json"
-        return json.loads(cached.read_text()) if cached.is_file() else None
-    cached = record.path / "eval.json"
-    if cached.is_file():
-        result = json.loads(cached.read_text())
-        if result["episodes"] >= episodes:
-            return result
-    from torchrl_novelty.evaluate import evaluate
+    """Greedy evaluation of the run's winner (cached in ``eval.json`` next to it)."""
+    from torchrl_novelty.evaluate import cached_evaluation
 
-    result = evaluate(record.path / "winner.pt", episodes=episodes)
-    cached.write_text(json.dumps({k: v for k, v in result.items() if k != "returns"}) + "\n")
-    return result
+    return cached_evaluation(record.path, episodes)
 
 
 def _median_iqr(values: list[float]) -> str:

@@ -15,18 +15,22 @@ novelty:
   - 32
   - 16
   latent_size: null
+  normalize_obs: false
   lr: 0.0003
   grad_clip: 1.0
   max_reward: 6.0
+  stats_window: null
 timing:
   name: stored
+  score_next_state: true
+  detector_step_first: false
 seed: 0
 device: cpu
 threads: 1
 resume: null
 budget:
   max_episodes: 2000
-  max_frames: null
+  max_frames: 150000
 agent:
   hidden:
   - 512
@@ -37,6 +41,7 @@ agent:
   gamma: 0.99
   double_dqn: false
   loss_function: smooth_l1
+  target_init: copy
 buffer:
   size: 1000000
   batch_size: 256
@@ -49,6 +54,8 @@ exploration:
   decay: 1.0e-05
 perf:
   fused_adam: true
+  precision: fp32
+  compile: false
 logger:
   backend: none
   progress: false
