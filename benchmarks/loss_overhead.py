@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Callable
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
@@ -33,6 +32,8 @@ from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
 from torchrl_novelty.objectives import DualRewardDQNLoss
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from plain_dqn import q_loss  # noqa: E402  the plain loop's own loss
 OUT = ROOT / "benchmarks" / "results" / "loss_overhead.md"
 
 
@@ -49,10 +50,9 @@ def _plain_loss(network: torch.nn.Module) -> Callable[[TensorDict], torch.Tensor
     target = copy.deepcopy(network).requires_grad_(False)
 
     def loss(batch: TensorDict) -> torch.Tensor:
-        with torch.no_grad():
-            next_q = target(batch["next", "observation"]).max(dim=-1, keepdim=True).values
-            y = batch["next", "intrinsic_reward"] + 0.99 * (~batch["next", "terminated"]) * next_q
-        return F.smooth_l1_loss(network(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)), y)
+        return q_loss(network, target, batch["observation"], batch["action"].unsqueeze(-1),
+                      batch["next", "intrinsic_reward"], batch["next", "observation"],
+                      batch["next", "terminated"].float())
 
     return loss
 

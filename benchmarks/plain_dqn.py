@@ -27,6 +27,14 @@ from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.modules import DuelingQNetwork
 
 
+def q_loss(q_net: torch.nn.Module, target: torch.nn.Module, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor,
+           s2: torch.Tensor, term: torch.Tensor) -> torch.Tensor:
+    """Huber loss of ``Q(s, a)`` against ``r + 0.99 (1 - term) max_a' Q_target(s2, a')``."""
+    with torch.no_grad():
+        y = r + 0.99 * (1.0 - term) * target(s2).max(dim=-1, keepdim=True).values
+    return F.smooth_l1_loss(q_net(s).gather(-1, a), y)
+
+
 def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_size: int = 256,
         buffer_size: int = 1_000_000, mark: Callable[[str], None] | None = None) -> dict:
     """Trains for ``frames`` env frames; returns ``{"frames", "seconds", "fps", "episodes"}``.
@@ -93,9 +101,7 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
             torch.nn.utils.clip_grad_norm_(detector.parameters(), 1.0)
             ae_optim.step()
             mark("detector backward + step")
-        with torch.no_grad():
-            y = r + 0.99 * (1.0 - term) * target(s2).max(dim=-1, keepdim=True).values
-        loss = F.smooth_l1_loss(q_net(s).gather(-1, a), y)
+        loss = q_loss(q_net, target, s, a, r, s2, term)
         mark("DQN loss")
         q_optim.zero_grad()
         loss.backward()
