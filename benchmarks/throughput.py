@@ -176,6 +176,8 @@ KNOBS = {
     "defaults (fused Adam, 1 frame per batch)": (),
     "perf.fused_adam=false": ("perf.fused_adam=false",),
     "perf.precision=bf16 (autocast of the networks in the updates; not bit-identical)": ("perf.precision=bf16",),
+    "perf.precision=bf16_large (bf16 matmuls in the 512x256 layer, on batches; not bit-identical)":
+        ("perf.precision=bf16_large",),
     "collector.frames_per_batch=8 (8 updates per batch: same update ratio, policy refreshed every 8 frames)":
         ("collector.frames_per_batch=8",),
     "perf.compile=true (torch.compile of the Q-network and the detector; compile time included)":

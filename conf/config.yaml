@@ -42,6 +42,7 @@ exploration:
 perf:
   fused_adam: true    # one fused kernel per Adam step (same update rule, ~3x faster on CPU)
   precision: fp32     # fp32 | bf16 (autocast of the networks' forward passes in the updates; losses in fp32)
+                      # | bf16_large (bf16 matmuls only in layers of >= 64k weights, on batches of >= 128 rows)
   compile: false      # torch.compile of the Q-network and the detector (inductor: needs a C++ compiler)
 
 logger:

@@ -21,6 +21,7 @@ from torchrl_novelty.detectors import (
 from torchrl_novelty.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
 from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate, NoveltyLoss
+from torchrl_novelty.precision import bf16_large_linears
 from torchrl_novelty.transforms import NoveltyReward
 
 __all__ = ["Components", "build", "components_state", "load_components_state", "make_actor", "make_detector"]
@@ -100,6 +101,8 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
     env = make_env(env_id, seed=cfg.seed, novelty=in_env, episode=first_episode, device=cfg.device)
 
     actor = make_actor(cfg, env).to(device)
+    if cfg.perf.precision == "bf16_large":  # before the loss copies the network as its target
+        bf16_large_linears(actor.q_network)
     exploration = BoltzmannExploration(
         env.action_spec,
         init_temperature=cfg.exploration.init_temperature,

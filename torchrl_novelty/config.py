@@ -16,7 +16,7 @@ __all__ = ["ABSENT", "ConfigError", "validate", "with_legacy_defaults", "LEGACY_
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("fp32", "bf16", "bf16_large")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
 #: Keys added after runs were saved with this package, each with the value that does what the code
