@@ -199,3 +199,13 @@ def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
     assert cfg.perf.precision == "fp32" and cfg.perf.compile is False
     assert cfg.novelty.stats_window is None  # all-time stats, as rnd ran then; today's rnd default is 25600
     assert build(cfg).novelty.stats_window is None
+
+
+def test_stored_window_experiment_scores_in_the_env_with_forgetting_statistics(tmp_path):
+    from torchrl_novelty.train import train
+
+    cfg = make_config("env=mountaincar", "+experiment=stored_window", *TINY, "budget.max_episodes=1")
+    assert cfg.timing.name == "stored" and cfg.novelty.stats_window == 2000
+    parts = build(cfg)
+    assert parts.novelty.stats_window == 2000 and parts.episode_scorer is None  # the env computes the reward
+    assert train(cfg, tmp_path)["episodes"] == 1
