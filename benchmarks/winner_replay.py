@@ -16,19 +16,14 @@ Example:
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from pathlib import Path
 
 from torchrl_novelty.evaluate import cached_evaluation
+from torchrl_novelty.report import collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"
-
-
-def _solved(run: Path) -> bool:
-    summary = run / "summary.json"
-    return summary.is_file() and json.loads(summary.read_text())["solved"]
 
 
 def summarise(results: list[dict]) -> str:
@@ -57,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for cell in args.cells:
-        winners = [run for run in sorted(cell.glob("seed*")) if _solved(run)]
+        winners = [run.path for run in collect_runs([cell]) if run.summary and run.summary["solved"]]
         greedy = [cached_evaluation(run, args.episodes) for run in winners]
         warm = [cached_evaluation(run, args.episodes, "winning") for run in winners]
         if not winners or any(r is None or "success_rate" not in r for r in greedy + warm):  # nor on this machine

@@ -4,9 +4,10 @@ import importlib.util
 import json
 
 import pytest
+from omegaconf import OmegaConf
 
 import torchrl_novelty.evaluate as evaluate_module
-from conftest import ROOT
+from conftest import ROOT, make_config
 
 
 @pytest.fixture
@@ -29,6 +30,7 @@ def winner_replay(monkeypatch):
 
 def _run(path, solved):
     path.mkdir(parents=True)
+    OmegaConf.save(make_config("env=acrobot"), path / "config.yaml")
     (path / "summary.json").write_text(json.dumps({"solved": solved}))
     if solved:
         (path / "winner.pt").write_bytes(b"")
