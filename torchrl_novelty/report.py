@@ -184,13 +184,6 @@ def _differing(records: list[RunRecord]) -> list[str]:
     return [key for key in keys if len({_value(record, key) for record in records}) > 1]
 
 
-def _evaluation(record: RunRecord, episodes: int) -> dict[str, Any] | None:
-    """Greedy evaluation of the run's winner (cached in ``eval.json`` next to it)."""
-    from torchrl_novelty.evaluate import cached_evaluation
-
-    return cached_evaluation(record.path, episodes)
-
-
 def _median_iqr(values: list[float]) -> str:
     if not values:
         return "–"
@@ -218,12 +211,14 @@ def _budget(runs: list[RunRecord]) -> str:
 
 
 def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRecord], episodes: int) -> str:
+    from torchrl_novelty.evaluate import cached_evaluation  # torch only when there are runs to report
+
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
     low, high = wilson_interval(len(solved), len(finished))
     rate = f"{len(solved)}/{len(finished)} = {100 * len(solved) / len(finished):.0f}% [{100 * low:.0f}, {100 * high:.0f}]" \
         if finished else "–"
-    evaluations = [e for e in (_evaluation(r, episodes) for r in solved) if e is not None]
+    evaluations = [e for e in (cached_evaluation(r.path, episodes) for r in solved) if e is not None]
     greedy = "–"
     if evaluations:
         above = sum(e["above_threshold"] for e in evaluations)

@@ -131,7 +131,7 @@ def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: 
 
 def _check_one_write_per_frame(parts: Components, frames: int) -> None:
     """Episodes are looked up as frame k at k % capacity, which holds if every frame was written once, in order."""
-    written = parts.buffer.writer._write_count  # TorchRL's writer has no public count
+    written = parts.buffer.write_count
     if written != frames:
         raise RuntimeError(
             f"the replay buffer counts {written} writes after {frames} frames; episode states are read "
