@@ -40,7 +40,7 @@ def test_report_counts_success_and_lists_unfinished_runs(tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| MountainCar-v0"))
     low, high = wilson_interval(2, 3)
     assert f"2/3 = 67% [{100 * low:.0f}, {100 * high:.0f}]" in row
-    assert "98%" in row  # the paper's update-timing success rate
+    assert "| 98% (short) |" in row  # the paper's update-timing rate, above our interval
     assert "-95.00 ± 5.00" in row  # winning score over solved runs
     assert "200 [150, 250]" in row  # episodes to solve: median [IQR]
     assert "`" + str(tmp_path / "d") + "`: interrupted" in text
@@ -123,6 +123,15 @@ def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
     text = write_report([tmp_path], None)
     assert "| MountainCar-v0 | intrinsic | update | – | 2000 ep | 1/1 = 100%" in text
     assert "| MountainCar-v0 | intrinsic | update | experiment=paper | 2000 ep | 1/1 = 100%" in text
+
+
+@pytest.mark.parametrize("solved, verdict", [(0, "short"), (7, "matched"), (10, "beaten")])
+def test_the_papers_rate_is_placed_against_our_interval(tmp_path, solved, verdict):
+    for seed in range(10):  # CartPole, update: the paper's 60%
+        _run_dir(tmp_path, f"s{seed}", env="CartPole-v1", seed=seed,
+                 summary=_summary(seed < solved, 10, 100, 500.0 if seed < solved else None))
+    row = next(line for line in write_report([tmp_path], None).splitlines() if line.startswith("| CartPole"))
+    assert f"| 60% ({verdict}) |" in row
 
 
 def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):

@@ -210,6 +210,13 @@ def _budget(runs: list[RunRecord]) -> str:
     return "; ".join(sorted(budgets))
 
 
+def _versus(paper_rate: int, low: float, high: float) -> str:
+    """How the paper's success rate sits against our 95% interval: we beat it, match it or fall short."""
+    if paper_rate < 100 * low:
+        return "beaten"
+    return "short" if paper_rate > 100 * high else "matched"
+
+
 def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRecord], episodes: int) -> str:
     from torchrl_novelty.evaluate import cached_evaluation  # torch only when there are runs to report
 
@@ -226,7 +233,10 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     # the paper measured the autoencoder with the intrinsic reward only
     detector = OmegaConf.select(runs[0].config, "novelty.name", default="autoencoder")
     paper = PAPER.get(env) if reward == "intrinsic" and detector == "autoencoder" else None
-    paper_rate = "–" if paper is None else f"{paper[2] if timing == 'stored' else paper[3]}%"
+    paper_rate = "–"
+    if paper is not None:
+        rate_of_paper = paper[2] if timing == "stored" else paper[3]
+        paper_rate = f"{rate_of_paper}%" + (f" ({_versus(rate_of_paper, low, high)})" if finished else "")
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", _budget(runs), rate, paper_rate,
@@ -284,7 +294,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "earlier and it counts as not solved). Rate with a 95% Wilson interval;",
         "score: the winning episode's return, mean ± std over solved runs; episodes, frames and wall",
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
-        "averages) and how many winners average above the threshold.",
+        "averages) and how many winners average above the threshold. Beside the paper's rate: beaten",
+        "(below our interval), matched (inside it) or short (above it).",
         "",
         f"Regenerate: `python -m torchrl_novelty.report {' '.join(str(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
