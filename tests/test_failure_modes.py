@@ -1,0 +1,66 @@
+"""benchmarks/failure_modes.py: unsolved runs are told apart by whether their novelty reward went silent."""
+
+import importlib.util
+import json
+
+import pytest
+
+from conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def failure_modes():
+    spec = importlib.util.spec_from_file_location("failure_modes", ROOT / "benchmarks" / "failure_modes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intrinsic-update"):
+    """A run dir whose episodes (200 steps each) earned the given intrinsic scores."""
+    path = root / cell / f"seed{seed}"
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(
+        f"seed: {seed}\nenv:\n  id: MountainCar-v0\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n")
+    rows = "".join(f"{i + 1},200,{-200.0 if i < len(intrinsic) - 1 or not solved else -100.0},{s}\n"
+                   for i, s in enumerate(intrinsic))
+    (path / "metrics.csv").write_text("episode,length,score,intrinsic_score\n" + rows)
+    (path / "summary.json").write_text(json.dumps({
+        "solved": solved, "stop_reason": stop or ("solved" if solved else "max_episodes"), "episodes": len(intrinsic),
+        "frames": 200 * len(intrinsic), "winning_score": -100.0 if solved else None, "wall_time": 1.0}))
+    return path
+
+
+def test_silent_and_rewarded_runs_are_told_apart(failure_modes, tmp_path):
+    _run(tmp_path, 0, [40.0] * 5, solved=True)
+    _run(tmp_path, 1, [40.0] * 10 + [0.0] * 6 + [30.0] * 4)  # 6 of the last 10 episodes without reward
+    _run(tmp_path, 2, [1.0] * 10)  # never 0, but 0.005 per step
+    _run(tmp_path, 3, [0.0] * 5 + [100.0] * 10)  # 0.5 per step at the end
+    _run(tmp_path, 4, [0.0] * 10, stop="interrupted")  # not finished: left out
+    cells = failure_modes.classify(failure_modes.collect_runs([tmp_path]), last=10, silent=0.01)
+    kinds = {kind: sorted(record.seed for record, _ in runs) for kind, runs in cells["mountaincar-intrinsic-update"].items()}
+    assert kinds == {"solved": [0], "silent": [1, 2], "rewarded": [3]}
+    tail = dict((record.seed, tail) for record, tail in cells["mountaincar-intrinsic-update"]["rewarded"])[3]
+    assert tail["per_step"] == pytest.approx(0.5) and tail["zero_share"] == 0.0 and tail["best"] == -200.0
+
+
+def test_runs_without_an_intrinsic_score_are_left_out(failure_modes, tmp_path):
+    path = _run(tmp_path, 0, [0.0] * 3, cell="mountaincar-extrinsic-update")
+    (path / "metrics.csv").write_text("episode,length,score,intrinsic_score\n1,200,-200.0,\n")
+    assert failure_modes.classify(failure_modes.collect_runs([tmp_path]), last=10, silent=0.01) == {}
+
+
+def test_the_table_counts_each_kind_and_lists_each_unsolved_run(failure_modes, tmp_path):
+    _run(tmp_path, 0, [40.0] * 5, solved=True)
+    _run(tmp_path, 1, [0.0] * 5)
+    out = tmp_path / "failure_modes.md"
+    assert failure_modes.main([str(tmp_path), "--last", "5", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| mountaincar-intrinsic-update | 2 | 1 | 1 | 0 | 0.200 / 0.000 / – |" in text
+    assert "| mountaincar-intrinsic-update/seed1 | silent | max_episodes | 1000 | 0.000 | 100% | -200 |" in text
+
+
+def test_bad_arguments_are_named(failure_modes, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        failure_modes.main([str(tmp_path), "--last", "0"])
+    assert exit_info.value.code == 2 and "--last 0" in capsys.readouterr().err
