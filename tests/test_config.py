@@ -201,6 +201,16 @@ def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
     assert build(cfg).novelty.stats_window is None
 
 
+def test_update_window_experiment_rescores_sampled_batches_with_forgetting_statistics(tmp_path):
+    from torchrl_novelty.train import train
+
+    cfg = make_config("env=mountaincar", "+experiment=update_window", *TINY, "budget.max_episodes=1")
+    assert cfg.timing.name == "update" and cfg.novelty.stats_window == 25600
+    parts = build(cfg)
+    assert parts.novelty.stats_window == 25600 and parts.episode_scorer is not None  # the buffer rescores
+    assert train(cfg, tmp_path)["episodes"] == 1
+
+
 def test_stored_window_experiment_scores_in_the_env_with_forgetting_statistics(tmp_path):
     from torchrl_novelty.train import train
 
