@@ -37,6 +37,9 @@ class NoveltyReward(Transform):
     the count is capped at ``N`` before each update, so a batch of ``b`` errors
     has weight ``b / (N + b)``. That is an exponential moving average with a
     memory of about ``N`` errors. ``None``, the default, keeps the paper's statistics.
+    The autoencoder suffers the same, more slowly: the early errors keep the std
+    several times the trained detector's spread (``+experiment=update_window`` and
+    ``+experiment=stored_window`` in the app set a window).
 
     By default the reward of a transition is the novelty of its next state
     ``("next", in_key)``; ``from_next=False`` scores the state the step started
