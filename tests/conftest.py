@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -27,6 +28,14 @@ TINY = [
     "buffer.size=5000",
     "logger.progress=false",
 ]
+
+
+def load_script(path: Path):
+    """Imports a script that is not in a package (``benchmarks/``, ``examples/``) as a module."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def make_config(*overrides: str) -> DictConfig:

@@ -1,15 +1,10 @@
 """The examples run (on tiny budgets)."""
 
-import importlib.util
-
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 def _load(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "examples" / f"{name}.py")
 
 
 def test_ppo_with_the_novelty_bonus_runs_two_batches():

@@ -1,19 +1,15 @@
 """benchmarks/failure_modes.py: unsolved runs are told apart by whether their novelty reward went silent."""
 
-import importlib.util
 import json
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 @pytest.fixture(scope="module")
 def failure_modes():
-    spec = importlib.util.spec_from_file_location("failure_modes", ROOT / "benchmarks" / "failure_modes.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "benchmarks" / "failure_modes.py")
 
 
 def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intrinsic-update"):

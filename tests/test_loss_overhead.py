@@ -1,14 +1,10 @@
 """benchmarks/loss_overhead.py: it times ours, plain and a baseline checkout, and writes the table."""
 
-import importlib.util
-
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 def test_writes_one_row_per_loss_with_the_ratio_to_plain(tmp_path):
-    spec = importlib.util.spec_from_file_location("loss_overhead", ROOT / "benchmarks" / "loss_overhead.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script(ROOT / "benchmarks" / "loss_overhead.py")
     out = tmp_path / "loss.md"
     module.main(["--rounds", "1", "--calls", "2", "--baseline", str(ROOT), "--out", str(out)])
     rows = [line for line in out.read_text().splitlines() if line.startswith("| ") and "ms" not in line]

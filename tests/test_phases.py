@@ -1,16 +1,11 @@
 """benchmarks/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
 
-import importlib.util
-
 import torchrl_novelty.train as train_module
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 def _phases():
-    spec = importlib.util.spec_from_file_location("phases", ROOT / "benchmarks" / "phases.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "benchmarks" / "phases.py")
 
 
 def test_each_phase_of_both_loops_gets_time_and_the_table_sums_them(tmp_path):

@@ -1,19 +1,16 @@
 """benchmarks/reproduce.py: which command each run dir gets (no training here)."""
 
-import importlib.util
 import json
 import subprocess
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 @pytest.fixture
 def reproduce(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("reproduce", ROOT / "benchmarks" / "reproduce.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script(ROOT / "benchmarks" / "reproduce.py")
     monkeypatch.setattr(module, "ROOT", tmp_path)
     monkeypatch.setattr(module, "RUNS", tmp_path / "runs")
     commands = []

@@ -1,20 +1,17 @@
 """benchmarks/winner_replay.py: the cached replays and the per-cell shares (no training here)."""
 
-import importlib.util
 import json
 
 import pytest
 from omegaconf import OmegaConf
 
 import torchrl_novelty.evaluate as evaluate_module
-from conftest import ROOT, make_config
+from conftest import ROOT, load_script, make_config
 
 
 @pytest.fixture
 def winner_replay(monkeypatch):
-    spec = importlib.util.spec_from_file_location("winner_replay", ROOT / "benchmarks" / "winner_replay.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script(ROOT / "benchmarks" / "winner_replay.py")
     calls = []
 
     def fake_evaluate(path, episodes, temperature):

@@ -1,18 +1,13 @@
 """benchmarks/winning_scores.py: the crossing of a solved run, and the table by episodes to solve."""
 
-import importlib.util
-
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, load_script
 
 
 @pytest.fixture(scope="module")
 def winning_scores():
-    spec = importlib.util.spec_from_file_location("winning_scores", ROOT / "benchmarks" / "winning_scores.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "benchmarks" / "winning_scores.py")
 
 
 def test_crossing_reads_the_winning_episode_and_the_ten_before(winning_scores, tmp_path):
