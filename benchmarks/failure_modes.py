@@ -31,11 +31,14 @@ from torchrl_novelty.report import RunRecord, collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "failure_modes.md"
+#: What became of a finished run, in the order of the tables' columns.
+KINDS = ("solved", "silent", "rewarded")
 
 
 def tail_reward(metrics_csv: Path, last: int) -> dict[str, float] | None:
     """Mean intrinsic reward per step over the last ``last`` episodes, and the run's best return."""
-    rows = list(csv.DictReader(metrics_csv.open()))
+    with metrics_csv.open() as f:
+        rows = list(csv.DictReader(f))
     if not rows or rows[0].get("intrinsic_score") in (None, ""):
         return None
     tail = rows[-last:]
@@ -55,8 +58,7 @@ def classify(records: list[RunRecord], last: int, silent: float) -> dict[str, di
             continue
         quiet = tail["zero_share"] >= 0.5 or tail["per_step"] < silent
         kind = "solved" if record.summary["solved"] else "silent" if quiet else "rewarded"
-        cells.setdefault(record.path.parent.name, {"solved": [], "silent": [], "rewarded": []})[kind].append(
-            (record, tail))
+        cells.setdefault(record.path.parent.name, {k: [] for k in KINDS})[kind].append((record, tail))
     return cells
 
 
@@ -69,13 +71,13 @@ def table(cells: dict[str, dict[str, list]]) -> list[str]:
     lines = ["| cell | finished | solved | unsolved, silent | unsolved, rewarded | reward per step at the end "
              "(median: solved / silent / rewarded) |", "|---|---|---|---|---|---|"]
     for name, kinds in sorted(cells.items()):
-        medians = " / ".join(_median([tail["per_step"] for _, tail in kinds[k]]) for k in kinds)
+        medians = " / ".join(_median([tail["per_step"] for _, tail in kinds[k]]) for k in KINDS)
         lines.append(f"| {name} | {sum(map(len, kinds.values()))} | {len(kinds['solved'])} | "
                      f"{len(kinds['silent'])} | {len(kinds['rewarded'])} | {medians} |")
     lines += ["", "| unsolved run | kind | stop | frames | reward per step at the end | episodes with reward 0 "
               "| best return |", "|---|---|---|---|---|---|---|"]
     for name, kinds in sorted(cells.items()):
-        for kind in ("silent", "rewarded"):
+        for kind in KINDS[1:]:
             for record, tail in sorted(kinds[kind], key=lambda item: item[0].seed):
                 lines.append(f"| {name}/seed{record.seed} | {kind} | {record.summary['stop_reason']} | "
                              f"{record.summary['frames']} | {tail['per_step']:.3f} | {100 * tail['zero_share']:.0f}% "
