@@ -10,7 +10,8 @@ Two ways an intrinsic-only agent can miss the threshold (issue: reproduce Table 
   not the goal (a region the detector keeps failing to reconstruct).
 
 This reads the ``metrics.csv`` of every finished run under the given dirs and, per
-cell (a run dir's parent), counts solved runs and unsolved runs of each kind. A run
+cell (the report's groups: env, reward, timing and the overrides that differ), counts
+solved runs and unsolved runs of each kind. A run
 is silent when at least half of its last ``--last`` episodes earned no intrinsic
 reward, or their mean reward per step is below ``--silent`` (runs that solve sit at
 0.05-0.7 per step at the end). Runs without an intrinsic score (``reward=extrinsic``)
@@ -27,7 +28,7 @@ import csv
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.report import RunRecord, collect_runs
+from torchrl_novelty.report import RunRecord, collect_runs, group_name, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "failure_modes.md"
@@ -50,15 +51,14 @@ def tail_reward(metrics_csv: Path, last: int) -> dict[str, float] | None:
 def classify(records: list[RunRecord], last: int, silent: float) -> dict[str, dict[str, list]]:
     """Cell name -> {"solved": [...], "silent": [...], "rewarded": [...]}, each a list of (record, tail)."""
     cells: dict[str, dict[str, list]] = {}
-    for record in records:
-        if not record.finished:
-            continue
-        tail = tail_reward(record.path / "metrics.csv", last)
-        if tail is None:
-            continue
-        quiet = tail["zero_share"] >= 0.5 or tail["per_step"] < silent
-        kind = "solved" if record.summary["solved"] else "silent" if quiet else "rewarded"
-        cells.setdefault(record.path.parent.name, {k: [] for k in KINDS})[kind].append((record, tail))
+    for key, runs in group_runs(records).items():
+        for record in runs:
+            tail = tail_reward(record.path / "metrics.csv", last) if record.finished else None
+            if tail is None:
+                continue
+            quiet = tail["zero_share"] >= 0.5 or tail["per_step"] < silent
+            kind = "solved" if record.summary["solved"] else "silent" if quiet else "rewarded"
+            cells.setdefault(group_name(key), {k: [] for k in KINDS})[kind].append((record, tail))
     return cells
 
 
@@ -74,12 +74,12 @@ def table(cells: dict[str, dict[str, list]]) -> list[str]:
         medians = " / ".join(_median([tail["per_step"] for _, tail in kinds[k]]) for k in KINDS)
         lines.append(f"| {name} | {sum(map(len, kinds.values()))} | {len(kinds['solved'])} | "
                      f"{len(kinds['silent'])} | {len(kinds['rewarded'])} | {medians} |")
-    lines += ["", "| unsolved run | kind | stop | frames | reward per step at the end | episodes with reward 0 "
+    lines += ["", "| unsolved run (dir) | kind | stop | frames | reward per step at the end | episodes with reward 0 "
               "| best return |", "|---|---|---|---|---|---|---|"]
     for name, kinds in sorted(cells.items()):
         for kind in KINDS[1:]:
             for record, tail in sorted(kinds[kind], key=lambda item: item[0].seed):
-                lines.append(f"| {name}/seed{record.seed} | {kind} | {record.summary['stop_reason']} | "
+                lines.append(f"| {record.path.parent.name}/{record.path.name} | {kind} | {record.summary['stop_reason']} | "
                              f"{record.summary['frames']} | {tail['per_step']:.3f} | {100 * tail['zero_share']:.0f}% "
                              f"| {tail['best']:g} |")
     return lines

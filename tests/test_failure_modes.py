@@ -12,12 +12,18 @@ def failure_modes():
     return load_script(ROOT / "benchmarks" / "failure_modes.py")
 
 
-def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intrinsic-update"):
+CELL = "MountainCar-v0 intrinsic update"
+
+
+def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intrinsic-update", window=None):
     """A run dir whose episodes (200 steps each) earned the given intrinsic scores."""
     path = root / cell / f"seed{seed}"
-    path.mkdir(parents=True)
+    (path / ".hydra").mkdir(parents=True)
+    overrides = [f"seed={seed}"] + ([] if window is None else [f"novelty.stats_window={window}"])
+    (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
     (path / "config.yaml").write_text(
-        f"seed: {seed}\nenv:\n  id: MountainCar-v0\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n")
+        f"seed: {seed}\nenv:\n  id: MountainCar-v0\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n"
+        f"novelty:\n  stats_window: {'null' if window is None else window}\n")
     rows = "".join(f"{i + 1},200,{-200.0 if i < len(intrinsic) - 1 or not solved else -100.0},{s}\n"
                    for i, s in enumerate(intrinsic))
     (path / "metrics.csv").write_text("episode,length,score,intrinsic_score\n" + rows)
@@ -34,9 +40,9 @@ def test_silent_and_rewarded_runs_are_told_apart(failure_modes, tmp_path):
     _run(tmp_path, 3, [0.0] * 5 + [100.0] * 10)  # 0.5 per step at the end
     _run(tmp_path, 4, [0.0] * 10, stop="interrupted")  # not finished: left out
     cells = failure_modes.classify(failure_modes.collect_runs([tmp_path]), last=10, silent=0.01)
-    kinds = {kind: sorted(record.seed for record, _ in runs) for kind, runs in cells["mountaincar-intrinsic-update"].items()}
+    kinds = {kind: sorted(record.seed for record, _ in runs) for kind, runs in cells[CELL].items()}
     assert kinds == {"solved": [0], "silent": [1, 2], "rewarded": [3]}
-    tail = dict((record.seed, tail) for record, tail in cells["mountaincar-intrinsic-update"]["rewarded"])[3]
+    tail = dict((record.seed, tail) for record, tail in cells[CELL]["rewarded"])[3]
     assert tail["per_step"] == pytest.approx(0.5) and tail["zero_share"] == 0.0 and tail["best"] == -200.0
 
 
@@ -52,8 +58,17 @@ def test_the_table_counts_each_kind_and_lists_each_unsolved_run(failure_modes, t
     out = tmp_path / "failure_modes.md"
     assert failure_modes.main([str(tmp_path), "--last", "5", "--out", str(out)]) == 0
     text = out.read_text()
-    assert "| mountaincar-intrinsic-update | 2 | 1 | 1 | 0 | 0.200 / 0.000 / – |" in text
+    assert f"| {CELL} | 2 | 1 | 1 | 0 | 0.200 / 0.000 / – |" in text
     assert "| mountaincar-intrinsic-update/seed1 | silent | max_episodes | 1000 | 0.000 | 100% | -200 |" in text
+
+
+def test_cells_are_the_reports_groups_not_the_run_dirs(failure_modes, tmp_path):
+    _run(tmp_path, 0, [40.0] * 5, solved=True, cell="multirun")
+    _run(tmp_path, 1, [0.0] * 5, cell="multirun", window=25600)
+    _run(tmp_path, 2, [0.0] * 5, cell="elsewhere")
+    cells = failure_modes.classify(failure_modes.collect_runs([tmp_path]), last=5, silent=0.01)
+    seeds = {name: sorted(record.seed for runs in kinds.values() for record, _ in runs) for name, kinds in cells.items()}
+    assert seeds == {CELL: [0, 2], f"{CELL} novelty.stats_window=25600": [1]}
 
 
 def test_bad_arguments_are_named(failure_modes, tmp_path, capsys):

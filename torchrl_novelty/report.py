@@ -184,6 +184,33 @@ def _differing(records: list[RunRecord]) -> list[str]:
     return [key for key in keys if len({_value(record, key) for record in records}) > 1]
 
 
+#: A group of runs: env id, reward mode, timing, and the overrides that set its runs apart ("" when none).
+GroupKey = tuple[str, str, str, str]
+
+
+def group_runs(records: list[RunRecord]) -> dict[GroupKey, list[RunRecord]]:
+    """The runs by env, reward, timing and the overridden keys whose values differ between runs.
+
+    Each group's fourth field is ``key=value, ...`` for those keys where the run's value is
+    not the default of its config groups, so runs of one setting form one group whichever
+    dirs they sit in (one Hydra multirun dir can hold several groups).
+
+    Example:
+        >>> group_runs([])
+        {}
+    """
+    differing = _differing(records)
+    groups: dict[GroupKey, list[RunRecord]] = defaultdict(list)
+    for record in records:
+        groups[(record.env, record.reward, record.timing, _label(record, differing))].append(record)
+    return dict(groups)
+
+
+def group_name(key: tuple[str, ...]) -> str:
+    """A group's key as one line, e.g. ``MountainCar-v0 intrinsic update novelty.stats_window=25600``."""
+    return " ".join(filter(None, key))
+
+
 def _median_iqr(values: list[float]) -> str:
     if not values:
         return "–"
@@ -248,17 +275,17 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     ])
 
 
-def _write_curves(groups: dict[tuple[str, str, str, str], list[RunRecord]], curves: Path,
+def _write_curves(groups: dict[GroupKey, list[RunRecord]], curves: Path,
                   out: Path | None) -> list[str]:
     """Draws one learning-curve figure per env under ``curves``; returns the markdown linking them."""
     from torchrl_novelty.plots import plot_learning_curves
 
     curves.mkdir(parents=True, exist_ok=True)
     by_env: dict[str, dict[str, list[Path]]] = defaultdict(dict)
-    for (env, reward, timing, extra), runs in groups.items():
+    for key, runs in groups.items():
         finished = [r.path for r in runs if r.finished]
         if finished:
-            by_env[env][" ".join(filter(None, [reward, timing, extra]))] = finished
+            by_env[key[0]][group_name(key[1:])] = finished
     lines = []
     for env, env_groups in sorted(by_env.items()):
         path = plot_learning_curves(env_groups, env, curves / f"curves-{env}.png")
@@ -282,10 +309,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         The markdown text.
     """
     records = collect_runs(roots)
-    differing = _differing(records)
-    groups: dict[tuple[str, str, str, str], list[RunRecord]] = defaultdict(list)
-    for record in records:
-        groups[(record.env, record.reward, record.timing, _label(record, differing))].append(record)
+    groups = group_runs(records)
     lines = [
         f"# {title}",
         "",
