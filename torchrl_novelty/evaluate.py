@@ -19,14 +19,15 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from torchrl.data import Categorical
+from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.builders import make_actor
 from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
 from torchrl_novelty.envs import env_threshold, make_env
-from torchrl_novelty.modules import BoltzmannExploration
+from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
 
-__all__ = ["cached_evaluation", "evaluate", "main", "winning_temperature"]
+__all__ = ["cached_evaluation", "evaluate", "load_actor", "main", "winning_temperature"]
 
 #: Offset that keeps evaluation episodes' seeds apart from the training ones.
 EVAL_SEED_OFFSET = 1_000_003
@@ -76,6 +77,28 @@ def evaluate(
         return _play(checkpoint_path, checkpoint, episodes, seed, temperature)
 
 
+def load_actor(checkpoint: dict[str, Any], env: EnvBase) -> DuelingQValueActor:
+    """The greedy actor saved in a checkpoint, for ``env``'s specs.
+
+    Args:
+        checkpoint: what :func:`~torchrl_novelty.checkpoint.load_checkpoint` read: a
+            ``winner.pt`` (its policy) or a ``last.pt`` (the online Q-network of its loss).
+        env: an env of the checkpoint's task.
+
+    Returns:
+        the actor, with the saved weights.
+    """
+    actor = make_actor(OmegaConf.create(checkpoint["config"]), env)
+    if checkpoint["kind"] == "policy":
+        # winners saved between 8c41728 and this fix also hold a duplicate "q_network." copy
+        actor.load_state_dict({k: v for k, v in checkpoint["actor"].items() if not k.startswith("q_network.")})
+    else:
+        prefix = "value_network_params."
+        params = {k[len(prefix):]: v for k, v in checkpoint["state"]["dqn_loss"].items() if k.startswith(prefix)}
+        actor.q_network.load_state_dict(params)
+    return actor
+
+
 def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str | None = None) -> dict[str, Any] | None:
     """:func:`evaluate` of a run's ``winner.pt``, cached next to it without the per-episode returns.
 
@@ -120,14 +143,7 @@ def _play(
     cfg = OmegaConf.create(checkpoint["config"])
     seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else seed
     env = make_env(cfg.env.id, seed=seed)
-    actor = make_actor(cfg, env)
-    if checkpoint["kind"] == "policy":
-        # winners saved between 8c41728 and this fix also hold a duplicate "q_network." copy
-        actor.load_state_dict({k: v for k, v in checkpoint["actor"].items() if not k.startswith("q_network.")})
-    else:
-        prefix = "value_network_params."
-        params = {k[len(prefix):]: v for k, v in checkpoint["state"]["dqn_loss"].items() if k.startswith(prefix)}
-        actor.q_network.load_state_dict(params)
+    actor = load_actor(checkpoint, env)
     policy, exploration_type = actor, ExplorationType.DETERMINISTIC
     if temperature is not None:
         temperature = float(temperature)

@@ -1,0 +1,121 @@
+"""Do the agents' Q-values stay inside what their rewards allow?
+
+An intrinsic-only agent earns rewards in ``[0, max_reward]`` (ReLU6: 6) per step, so
+every true action value lies in ``[0, max_reward / (1 - gamma_intrinsic)]`` (600 at
+``gamma=0.99``). A Q-network whose estimates leave that range has diverged: its
+greedy choices no longer follow the rewards (issue: reproduce Table 3/4, "where we
+fall short, find out why").
+
+For every finished ``reward=intrinsic`` run under the given dirs that kept its
+``last.pt`` (the end of training: the win, or the budget), this evaluates the online
+Q-network on the same states per env (``--episodes`` episodes of uniformly random
+actions, seeded) and reports the share of Q-values outside the range and their
+extremes. Per cell (the report's groups) it counts solved and unsolved runs and how
+many of each are out of range (more than ``--tolerance`` of their Q-values outside).
+
+Example:
+    python benchmarks/value_bounds.py benchmarks/results/runs/cartpole-intrinsic-update
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import statistics
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.envs import make_env
+from torchrl_novelty.evaluate import load_actor
+from torchrl_novelty.report import RunRecord, collect_runs, group_name, group_runs
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "value_bounds.md"
+#: Seed of the probe episodes, apart from training and evaluation seeds.
+PROBE_SEED = 2_000_003
+
+
+@functools.lru_cache(maxsize=None)
+def probe_states(env_id: str, episodes: int) -> torch.Tensor:
+    """Observations of ``episodes`` episodes of uniformly random actions (the same for every run of ``env_id``)."""
+    env = make_env(env_id, seed=PROBE_SEED)
+    torch.manual_seed(PROBE_SEED)
+    states = [env.rollout(max_steps=10**6)["observation"] for _ in range(episodes)]
+    env.close()
+    return torch.cat(states)
+
+
+def q_range(record: RunRecord, episodes: int) -> dict[str, float]:
+    """The run's Q-values on the probe states against ``[0, max_reward / (1 - gamma_intrinsic)]``."""
+    checkpoint = load_checkpoint(record.path / "last.pt")
+    cfg = OmegaConf.create(checkpoint["config"])
+    states = probe_states(record.env, episodes)
+    env = make_env(record.env, seed=PROBE_SEED)
+    with torch.no_grad():
+        values = load_actor(checkpoint, env)(TensorDict({"observation": states}, [len(states)]))["action_value"]
+    env.close()
+    bound = cfg.novelty.max_reward / (1.0 - cfg.reward.gamma_intrinsic)
+    outside = (values < 0) | (values > bound)
+    return {"bound": bound, "min": values.min().item(), "max": values.max().item(),
+            "outside": outside.float().mean().item()}
+
+
+def probe(records: list[RunRecord], episodes: int) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:
+    """Cell name -> [(record, :func:`q_range`)] for the finished intrinsic-only runs with a ``last.pt``."""
+    cells: dict[str, list] = {}
+    for key, runs in group_runs(records).items():
+        for record in runs:
+            if record.finished and record.reward == "intrinsic" and (record.path / "last.pt").is_file():
+                cells.setdefault(group_name(key), []).append((record, q_range(record, episodes)))
+    return cells
+
+
+def table(cells: dict[str, list], tolerance: float) -> list[str]:
+    """Markdown: a row per cell, then a row per run."""
+    lines = ["| cell | solved: out of range / runs | unsolved: out of range / runs | median Q max (bound) |",
+             "|---|---|---|---|"]
+    for name, runs in sorted(cells.items()):
+        counts = []
+        for solved in (True, False):
+            group = [q for record, q in runs if record.summary["solved"] is solved]
+            counts.append(f"{sum(q['outside'] > tolerance for q in group)} / {len(group)}")
+        median_max = statistics.median(q["max"] for _, q in runs)
+        lines.append(f"| {name} | {counts[0]} | {counts[1]} | {median_max:.4g} ({runs[0][1]['bound']:g}) |")
+    lines += ["", "| run (dir) | solved | episodes | Q min | Q max | Q-values outside |", "|---|---|---|---|---|---|"]
+    for name, runs in sorted(cells.items()):
+        for record, q in sorted(runs, key=lambda item: item[0].seed):
+            lines.append(f"| {record.path.parent.name}/{record.path.name} | {'yes' if record.summary['solved'] else 'no'} "
+                         f"| {record.summary['episodes']} | {q['min']:.4g} | {q['max']:.4g} | {100 * q['outside']:.1f}% |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path)
+    parser.add_argument("--episodes", type=int, default=20, help="random-action episodes of probe states per env")
+    parser.add_argument("--tolerance", type=float, default=0.01,
+                        help="share of Q-values outside the range above which a run is out of range")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or not 0 <= args.tolerance < 1:
+        parser.error(f"--episodes must be >= 1 and --tolerance in [0, 1); got --episodes {args.episodes}, "
+                     f"--tolerance {args.tolerance}")
+    torch.set_num_threads(1)
+    cells = probe(collect_runs(args.dirs), args.episodes)
+    lines = ["# Do the Q-values stay inside what the rewards allow?", "",
+             f"Command: `python benchmarks/value_bounds.py {' '.join(map(str, args.dirs))}` ({args.episodes} "
+             f"random-action episodes of probe states per env; out of range: more than {100 * args.tolerance:g}% "
+             "of a run's Q-values on them below 0 or above max_reward / (1 - gamma_intrinsic)). Finished "
+             "`reward=intrinsic` runs with a `last.pt` (the end of training: the win or the budget).",
+             "", *table(cells, args.tolerance), ""]
+    args.out.write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""benchmarks/value_bounds.py: Q-values outside what the rewards allow are found and counted per cell."""
+
+import json
+
+import pytest
+from omegaconf import OmegaConf
+
+from conftest import ROOT, TINY, load_script, make_config
+from torchrl_novelty.builders import build, components_state
+from torchrl_novelty.checkpoint import save_checkpoint
+
+CELL = "CartPole-v1 intrinsic update"
+
+
+@pytest.fixture(scope="module")
+def value_bounds():
+    return load_script(ROOT / "benchmarks" / "value_bounds.py")
+
+
+def _run(root, seed, q_value, solved, reward="intrinsic", checkpoint=True):
+    """A finished run whose Q-network answers ``q_value`` for every state and action."""
+    path = root / "cell" / f"seed{seed}"
+    path.mkdir(parents=True)
+    cfg = make_config("env=cartpole", f"reward={reward}", f"seed={seed}", *TINY)
+    OmegaConf.save(cfg, path / "config.yaml")
+    (path / "summary.json").write_text(json.dumps({
+        "solved": solved, "stop_reason": "solved" if solved else "max_episodes", "episodes": 10 + seed,
+        "frames": 200, "winning_score": 500.0 if solved else None, "wall_time": 1.0}))
+    if checkpoint:
+        state = components_state(build(cfg))
+        for key, value in state["dqn_loss"].items():
+            if ".heads." in key:  # Q = V + A - mean(A) = the value head's bias
+                value.fill_(q_value if key.endswith("value.bias") else 0.0)
+        save_checkpoint(path / "last.pt", {"kind": "training", "config": OmegaConf.to_yaml(cfg, resolve=True), "state": state})
+    return path
+
+
+def test_q_values_outside_zero_to_max_reward_over_one_minus_gamma_are_out_of_range(value_bounds, tmp_path):
+    _run(tmp_path, 0, 50.0, solved=True)
+    _run(tmp_path, 1, 700.0, solved=False)  # above 6 / (1 - 0.99) = 600
+    _run(tmp_path, 2, -5.0, solved=False)
+    cells = value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2)
+    ranges = {record.seed: q for record, q in cells[CELL]}
+    assert ranges[0]["bound"] == pytest.approx(600.0)
+    assert ranges[0]["outside"] == 0.0 and ranges[0]["max"] == pytest.approx(50.0)
+    assert ranges[1]["outside"] == 1.0 and ranges[2]["outside"] == 1.0 and ranges[2]["min"] == pytest.approx(-5.0)
+    assert f"| {CELL} | 0 / 1 | 2 / 2 | 50 (600) |" in value_bounds.table(cells, tolerance=0.01)
+
+
+def test_runs_without_an_intrinsic_only_reward_or_a_checkpoint_are_left_out(value_bounds, tmp_path):
+    _run(tmp_path, 0, 50.0, solved=False, reward="extrinsic")
+    _run(tmp_path, 1, 50.0, solved=False, checkpoint=False)
+    assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2) == {}
+
+
+def test_the_file_lists_each_run(value_bounds, tmp_path):
+    _run(tmp_path, 0, 700.0, solved=True)
+    out = tmp_path / "value_bounds.md"
+    assert value_bounds.main([str(tmp_path), "--episodes", "2", "--out", str(out)]) == 0
+    assert "| cell/seed0 | yes | 10 | 700 | 700 | 100.0% |" in out.read_text()
+
+
+def test_bad_arguments_are_named(value_bounds, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        value_bounds.main([str(tmp_path), "--tolerance", "1.5"])
+    assert exit_info.value.code == 2 and "--tolerance 1.5" in capsys.readouterr().err
