@@ -9,9 +9,11 @@ fall short, find out why").
 For every finished ``reward=intrinsic`` run under the given dirs that kept its
 ``last.pt`` (the end of training: the win, or the budget), this evaluates the online
 Q-network on the same states per env (``--episodes`` episodes of uniformly random
-actions, seeded) and reports the share of Q-values outside the range and their
-extremes. Per cell (the report's groups) it counts solved and unsolved runs and how
-many of each are out of range (more than ``--tolerance`` of their Q-values outside).
+actions, seeded) and reports the share of Q-values outside the range widened by
+``--margin`` of its width on both sides (so that a fitted network's small misses do
+not count), and their extremes. Per cell (the report's groups) it counts solved and
+unsolved runs and how many of each are out of range (more than ``--tolerance`` of their
+Q-values outside).
 
 Example:
     python benchmarks/value_bounds.py benchmarks/results/runs/cartpole-intrinsic-update
@@ -49,8 +51,8 @@ def probe_states(env_id: str, episodes: int) -> torch.Tensor:
     return torch.cat(states)
 
 
-def q_range(record: RunRecord, episodes: int) -> dict[str, float]:
-    """The run's Q-values on the probe states against ``[0, max_reward / (1 - gamma_intrinsic)]``."""
+def q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float]:
+    """The run's Q-values on the probe states against ``[0, max_reward / (1 - gamma_intrinsic)]``, widened by ``margin``."""
     checkpoint = load_checkpoint(record.path / "last.pt")
     cfg = OmegaConf.create(checkpoint["config"])
     states = probe_states(record.env, episodes)
@@ -59,18 +61,18 @@ def q_range(record: RunRecord, episodes: int) -> dict[str, float]:
         values = load_actor(checkpoint, env)(TensorDict({"observation": states}, [len(states)]))["action_value"]
     env.close()
     bound = cfg.novelty.max_reward / (1.0 - cfg.reward.gamma_intrinsic)
-    outside = (values < 0) | (values > bound)
+    outside = (values < -margin * bound) | (values > (1 + margin) * bound)
     return {"bound": bound, "min": values.min().item(), "max": values.max().item(),
             "outside": outside.float().mean().item()}
 
 
-def probe(records: list[RunRecord], episodes: int) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:
+def probe(records: list[RunRecord], episodes: int, margin: float) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:
     """Cell name -> [(record, :func:`q_range`)] for the finished intrinsic-only runs with a ``last.pt``."""
     cells: dict[str, list] = {}
     for key, runs in group_runs(records).items():
         for record in runs:
             if record.finished and record.reward == "intrinsic" and (record.path / "last.pt").is_file():
-                cells.setdefault(group_name(key), []).append((record, q_range(record, episodes)))
+                cells.setdefault(group_name(key), []).append((record, q_range(record, episodes, margin)))
     return cells
 
 
@@ -97,19 +99,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dirs", nargs="+", type=Path)
     parser.add_argument("--episodes", type=int, default=20, help="random-action episodes of probe states per env")
+    parser.add_argument("--margin", type=float, default=0.1,
+                        help="widen the range by this share of its width on both sides")
     parser.add_argument("--tolerance", type=float, default=0.01,
                         help="share of Q-values outside the range above which a run is out of range")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
-    if args.episodes < 1 or not 0 <= args.tolerance < 1:
-        parser.error(f"--episodes must be >= 1 and --tolerance in [0, 1); got --episodes {args.episodes}, "
-                     f"--tolerance {args.tolerance}")
+    if args.episodes < 1 or not 0 <= args.tolerance < 1 or args.margin < 0:
+        parser.error(f"--episodes must be >= 1, --tolerance in [0, 1) and --margin >= 0; got --episodes "
+                     f"{args.episodes}, --tolerance {args.tolerance}, --margin {args.margin}")
     torch.set_num_threads(1)
-    cells = probe(collect_runs(args.dirs), args.episodes)
+    cells = probe(collect_runs(args.dirs), args.episodes, args.margin)
     lines = ["# Do the Q-values stay inside what the rewards allow?", "",
              f"Command: `python benchmarks/value_bounds.py {' '.join(map(str, args.dirs))}` ({args.episodes} "
              f"random-action episodes of probe states per env; out of range: more than {100 * args.tolerance:g}% "
-             "of a run's Q-values on them below 0 or above max_reward / (1 - gamma_intrinsic)). Finished "
+             f"of a run's Q-values on them outside [0, B] widened by {100 * args.margin:g}% of B on both sides, "
+             "B = max_reward / (1 - gamma_intrinsic)). Finished "
              "`reward=intrinsic` runs with a `last.pt` (the end of training: the win or the budget).",
              "", *table(cells, args.tolerance), ""]
     args.out.write_text("\n".join(lines))

@@ -36,21 +36,23 @@ def _run(root, seed, q_value, solved, reward="intrinsic", checkpoint=True):
 
 
 def test_q_values_outside_zero_to_max_reward_over_one_minus_gamma_are_out_of_range(value_bounds, tmp_path):
-    _run(tmp_path, 0, 50.0, solved=True)
-    _run(tmp_path, 1, 700.0, solved=False)  # above 6 / (1 - 0.99) = 600
-    _run(tmp_path, 2, -5.0, solved=False)
-    cells = value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2)
+    _run(tmp_path, 0, -5.0, solved=True)  # inside the margin: 10% of 6 / (1 - 0.99) = 600
+    _run(tmp_path, 1, 700.0, solved=False)
+    _run(tmp_path, 2, -100.0, solved=False)
+    cells = value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
     ranges = {record.seed: q for record, q in cells[CELL]}
     assert ranges[0]["bound"] == pytest.approx(600.0)
-    assert ranges[0]["outside"] == 0.0 and ranges[0]["max"] == pytest.approx(50.0)
-    assert ranges[1]["outside"] == 1.0 and ranges[2]["outside"] == 1.0 and ranges[2]["min"] == pytest.approx(-5.0)
-    assert f"| {CELL} | 0 / 1 | 2 / 2 | 50 (600) |" in value_bounds.table(cells, tolerance=0.01)
+    assert ranges[0]["outside"] == 0.0 and ranges[0]["max"] == pytest.approx(-5.0)
+    assert ranges[1]["outside"] == 1.0 and ranges[2]["outside"] == 1.0 and ranges[2]["min"] == pytest.approx(-100.0)
+    assert f"| {CELL} | 0 / 1 | 2 / 2 | -5 (600) |" in value_bounds.table(cells, tolerance=0.01)
+    strict = value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.0)
+    assert {record.seed: q for record, q in strict[CELL]}[0]["outside"] == 1.0
 
 
 def test_runs_without_an_intrinsic_only_reward_or_a_checkpoint_are_left_out(value_bounds, tmp_path):
     _run(tmp_path, 0, 50.0, solved=False, reward="extrinsic")
     _run(tmp_path, 1, 50.0, solved=False, checkpoint=False)
-    assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2) == {}
+    assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1) == {}
 
 
 def test_the_file_lists_each_run(value_bounds, tmp_path):
@@ -62,5 +64,5 @@ def test_the_file_lists_each_run(value_bounds, tmp_path):
 
 def test_bad_arguments_are_named(value_bounds, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
-        value_bounds.main([str(tmp_path), "--tolerance", "1.5"])
-    assert exit_info.value.code == 2 and "--tolerance 1.5" in capsys.readouterr().err
+        value_bounds.main([str(tmp_path), "--margin", "-1"])
+    assert exit_info.value.code == 2 and "--margin -1" in capsys.readouterr().err
