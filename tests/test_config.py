@@ -219,3 +219,11 @@ def test_stored_window_experiment_scores_in_the_env_with_forgetting_statistics(t
     parts = build(cfg)
     assert parts.novelty.stats_window == 2000 and parts.episode_scorer is None  # the env computes the reward
     assert train(cfg, tmp_path)["episodes"] == 1
+
+
+def test_l2_loss_experiment_uses_the_squared_td_error_alone_or_with_a_window():
+    cfg = make_config("env=cartpole", "+experiment=l2_loss", *TINY)
+    assert cfg.agent.loss_function == "l2" and cfg.novelty.stats_window is None
+    assert build(cfg).dqn_loss.loss_function == "l2"
+    both = make_config("env=cartpole", "+experiment=[update_window,l2_loss]", *TINY)
+    assert both.agent.loss_function == "l2" and both.novelty.stats_window == 25600 and both.timing.name == "update"
