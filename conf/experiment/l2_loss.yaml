@@ -1,10 +1,11 @@
 # @package _global_
-# Beyond the paper: the squared TD error instead of smooth L1 (the authors' log-cosh bounds the gradient alike).
+# Beyond the paper, for CartPole: the squared TD error instead of smooth L1 (the authors' log-cosh bounds the
+# gradient alike).
 #   python run.py +experiment=l2_loss env=cartpole
 #   python run.py "+experiment=[update_window,l2_loss]" env=cartpole   # with forgetting reward statistics
 # On CartPole the paper's agent lets its Q-values leave [0, 6 / (1 - gamma)] = [0, 600], the only range its
-# rewards allow (benchmarks/results/value_bounds.md); the runs that fail end in 9-12-step episodes. With the
-# squared loss, on the same 10 seeds: timing=update 10/10 (smooth L1 8/10), timing=stored 10/10 (5/10),
-# with novelty.stats_window=25600 10/10 (1/7) (benchmarks/results/paper_tables.md). It hurts Acrobot.
+# rewards allow (every unsolved run in benchmarks/results/value_bounds.md). With the squared loss, on the same
+# 10 seeds: timing=update 10/10 (smooth L1 8/10), timing=stored 10/10 (5/10), with novelty.stats_window=25600
+# 10/10 (1/7 of seeds 0-5, 7) (benchmarks/results/paper_tables.md). Not for Acrobot: 1/2 there (smooth L1 20/20).
 agent:
   loss_function: l2
