@@ -79,7 +79,7 @@ def table(cells: dict[str, dict[str, list]]) -> list[str]:
     for name, kinds in sorted(cells.items()):
         for kind in KINDS[1:]:
             for record, tail in sorted(kinds[kind], key=lambda item: item[0].seed):
-                lines.append(f"| {record.path.parent.name}/{record.path.name} | {kind} | {record.summary['stop_reason']} | "
+                lines.append(f"| {record.name} | {kind} | {record.summary['stop_reason']} | "
                              f"{record.summary['frames']} | {tail['per_step']:.3f} | {100 * tail['zero_share']:.0f}% "
                              f"| {tail['best']:g} |")
     return lines

@@ -27,8 +27,8 @@ import statistics
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDict
+from torchrl.envs import EnvBase
 
 from torchrl_novelty.checkpoint import load_checkpoint
 from torchrl_novelty.envs import make_env
@@ -42,25 +42,21 @@ PROBE_SEED = 2_000_003
 
 
 @functools.lru_cache(maxsize=None)
-def probe_states(env_id: str, episodes: int) -> torch.Tensor:
-    """Observations of ``episodes`` episodes of uniformly random actions (the same for every run of ``env_id``)."""
+def probe_states(env_id: str, episodes: int) -> tuple[EnvBase, TensorDict]:
+    """An env of ``env_id`` (for the actors' specs) and the observations of ``episodes`` episodes of
+    uniformly random actions in it, the same for every run of ``env_id``."""
     env = make_env(env_id, seed=PROBE_SEED)
     torch.manual_seed(PROBE_SEED)
-    states = [env.rollout(max_steps=10**6)["observation"] for _ in range(episodes)]
-    env.close()
-    return torch.cat(states)
+    states = torch.cat([env.rollout(max_steps=10**6)["observation"] for _ in range(episodes)])
+    return env, TensorDict({"observation": states}, [len(states)])
 
 
 def q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float]:
     """The run's Q-values on the probe states against ``[0, max_reward / (1 - gamma_intrinsic)]``, widened by ``margin``."""
-    checkpoint = load_checkpoint(record.path / "last.pt")
-    cfg = OmegaConf.create(checkpoint["config"])
-    states = probe_states(record.env, episodes)
-    env = make_env(record.env, seed=PROBE_SEED)
+    env, states = probe_states(record.env, episodes)
     with torch.no_grad():
-        values = load_actor(checkpoint, env)(TensorDict({"observation": states}, [len(states)]))["action_value"]
-    env.close()
-    bound = cfg.novelty.max_reward / (1.0 - cfg.reward.gamma_intrinsic)
+        values = load_actor(load_checkpoint(record.path / "last.pt"), env)(states.clone())["action_value"]
+    bound = record.config.novelty.max_reward / (1.0 - record.config.reward.gamma_intrinsic)
     outside = (values < -margin * bound) | (values > (1 + margin) * bound)
     return {"bound": bound, "min": values.min().item(), "max": values.max().item(),
             "outside": outside.float().mean().item()}
@@ -90,7 +86,7 @@ def table(cells: dict[str, list], tolerance: float) -> list[str]:
     lines += ["", "| run (dir) | solved | episodes | Q min | Q max | Q-values outside |", "|---|---|---|---|---|---|"]
     for name, runs in sorted(cells.items()):
         for record, q in sorted(runs, key=lambda item: item[0].seed):
-            lines.append(f"| {record.path.parent.name}/{record.path.name} | {'yes' if record.summary['solved'] else 'no'} "
+            lines.append(f"| {record.name} | {'yes' if record.summary['solved'] else 'no'} "
                          f"| {record.summary['episodes']} | {q['min']:.4g} | {q['max']:.4g} | {100 * q['outside']:.1f}% |")
     return lines
 

@@ -82,6 +82,11 @@ class RunRecord:
                 if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
 
     @property
+    def name(self) -> str:
+        """The run dir and its parent, e.g. ``cartpole-intrinsic-update/seed3``."""
+        return f"{self.path.parent.name}/{self.path.name}"
+
+    @property
     def finished(self) -> bool:
         return self.summary is not None and self.summary["stop_reason"] in ("solved", "max_episodes", "max_frames")
 
