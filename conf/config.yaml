@@ -24,6 +24,7 @@ agent:
   gamma: 0.99
   double_dqn: false
   loss_function: smooth_l1   # l2 | smooth_l1 | logcosh (the authors' Keras code)
+  huber_delta: 1.0           # smooth_l1: the TD error past which a sample's gradient stops growing
   target_init: copy          # copy | independent (the authors' code: a separately initialised target)
 
 buffer:

@@ -77,6 +77,7 @@ def test_any_override_reaches_the_components():
     ("agent.gamma=0", r"agent.gamma must be a number in \(0, 1\]; got 0"),
     ("reward.gamma_intrinsic=0", r"reward.gamma_intrinsic must be a number in \(0, 1\]; got 0"),
     ("agent.loss_function=huber", "agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
+    ("agent.huber_delta=-1", "agent.huber_delta must be a number > 0; got -1"),
     ("perf.precision=fp16", "perf.precision must be one of fp32, bf16, bf16_large; got 'fp16'"),
     ("perf.compile=maybe", "perf.compile must be true or false; got 'maybe'"),
     ("novelty.stats_window=0", "novelty.stats_window must be null or an integer >= 1; got 0"),

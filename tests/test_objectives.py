@@ -151,6 +151,18 @@ def test_loss_functions_on_the_same_errors(loss_function):
     torch.testing.assert_close(out["loss"], expected)
 
 
+def test_huber_delta_caps_each_samples_gradient_at_delta():
+    # errors Q - y: -1.7 (row 0, quadratic under delta 2) and 4.0 (row 1, linear past it)
+    network = _table_network(Q_EXT)
+    loss_fn = DualRewardDQNLoss(network, "extrinsic", gamma=0.9, loss_function="smooth_l1", huber_delta=2.0,
+                                action_space="categorical")
+    out = loss_fn(_batch())
+    torch.testing.assert_close(out["loss"], torch.tensor((0.5 * 1.7**2 + 2.0 * (4.0 - 1.0)) / 2))
+    out["loss"].backward()
+    grad = network.module.tables[0].grad
+    torch.testing.assert_close(grad, torch.tensor([[0.0, -1.7 / 2], [2.0 / 2, 0.0]]))
+
+
 def test_logcosh_does_not_overflow_on_large_errors():
     loss_fn = _loss("extrinsic", [[1e4, 0.0], [0.0, 0.0]], loss_function="logcosh")
     batch = _batch()
@@ -255,6 +267,7 @@ def test_dual_mode_trains_a_dueling_actor_end_to_end():
     ({"mode": "dule"}, "mode must be one of extrinsic, intrinsic, sum, dual; got 'dule'"),
     ({"loss_function": "huber"}, "loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
     ({"beta": -0.5}, "beta must be >= 0; got -0.5"),
+    ({"huber_delta": 0.0}, "huber_delta must be > 0; got 0.0"),
     ({"gamma": 0.0}, r"gamma must be in \(0, 1\]; got 0.0"),
     ({"gamma": 1.5}, r"gamma must be in \(0, 1\]; got 1.5"),
     ({"gamma_intrinsic": -0.1}, r"gamma_intrinsic must be in \(0, 1\]; got -0.1"),

@@ -117,6 +117,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         beta=cfg.reward.beta,
         double_dqn=cfg.agent.double_dqn,
         loss_function=cfg.agent.loss_function,
+        huber_delta=cfg.agent.huber_delta,
         intrinsic_episodic=cfg.reward.intrinsic_episodic,
     )
     buffer = TensorDictReplayBuffer(

@@ -21,7 +21,7 @@ PRECISIONS = ("fp32", "bf16", "bf16_large")
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
 #: Keys added after runs were saved with this package, each with the value that does what the code
 #: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
-LEGACY_DEFAULTS = {"novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
+LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
 
@@ -108,6 +108,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "agent.gamma", lambda v: _is_number(v) and 0 < v <= 1, unit)
     _require(cfg, "agent.double_dqn", lambda v: isinstance(v, bool), "true or false")
     _require(cfg, "agent.loss_function", lambda v: v in LOSS_FUNCTIONS, f"one of {', '.join(LOSS_FUNCTIONS)}")
+    _require(cfg, "agent.huber_delta", lambda v: _is_number(v) and v > 0, "a number > 0")
     _require(cfg, "agent.target_init", lambda v: v in ("copy", "independent"), "one of copy, independent")
 
     batch_size = _require(cfg, "buffer.batch_size", lambda v: _is_int(v) and v >= 1, "an integer >= 1")

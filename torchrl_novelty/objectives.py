@@ -70,6 +70,9 @@ class DualRewardDQNLoss(LossModule):
         beta: weight of the intrinsic reward (``sum``) or head (``dual``), ``>= 0``.
         double_dqn: pick ``a*`` with the online network.
         loss_function: one of :data:`LOSS_FUNCTIONS` (the authors' code used ``"logcosh"``).
+        huber_delta: ``smooth_l1`` only: the error past which a sample's gradient stops
+            growing (Huber's delta, ``> 0``); below it the loss is ``0.5 * error ** 2``.
+            At 1 this is torchrl's ``smooth_l1``.
         intrinsic_episodic: whether termination stops the intrinsic bootstrap (``dual``).
         action_space: ``"categorical"`` or ``"one-hot"``; read from ``value_network``
             when it has an ``action_space`` attribute.
@@ -147,6 +150,7 @@ class DualRewardDQNLoss(LossModule):
         beta: float = 1.0,
         double_dqn: bool = False,
         loss_function: str = "smooth_l1",
+        huber_delta: float = 1.0,
         intrinsic_episodic: bool = True,
         action_space: str | None = None,
     ) -> None:
@@ -158,6 +162,8 @@ class DualRewardDQNLoss(LossModule):
             )
         if not beta >= 0:
             raise ValueError(f"beta must be >= 0; got {beta!r}")
+        if not huber_delta > 0:
+            raise ValueError(f"huber_delta must be > 0; got {huber_delta!r}")
         action_space = action_space or getattr(value_network, "action_space", None)
         if action_space not in ("categorical", "one-hot"):
             raise ValueError(
@@ -180,6 +186,7 @@ class DualRewardDQNLoss(LossModule):
         self.beta = float(beta)
         self.double_dqn = bool(double_dqn)
         self.loss_function = loss_function
+        self.huber_delta = float(huber_delta)
         self.intrinsic_episodic = bool(intrinsic_episodic)
         self.action_space = action_space
         q_network = getattr(value_network, "q_network", value_network)
@@ -302,6 +309,8 @@ class DualRewardDQNLoss(LossModule):
     def _distance(self, prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         if self.loss_function == "logcosh":
             return _log_cosh(prediction - target).mean()
+        if self.loss_function == "smooth_l1":
+            return torch.nn.functional.huber_loss(prediction, target, delta=self.huber_delta)
         return distance_loss(prediction, target, self.loss_function).mean()
 
 
