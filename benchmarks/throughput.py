@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+from torchrl_novelty.metrics import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "throughput.md"
 ENVS = {"CartPole-v1": "cartpole", "Acrobot-v1": "acrobot", "MountainCar-v0": "mountaincar",
@@ -130,7 +132,7 @@ def main() -> None:
         f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}"
         f"{' --no-sb3' if args.no_sb3 else ''}{'' if args.baseline is None else f' --baseline {args.baseline}'}"
         f"{'' if args.out == OUT else f' --out {args.out}'}`",
-        f"Machine: {platform.processor() or platform.machine()}, {_cpu_model()}; torch {torch.__version__}, "
+        f"Machine: {platform.processor() or platform.machine()}, {cpu_model()}; torch {torch.__version__}, "
         f"python {platform.python_version()}; commit {git_commit()}.",
         f"Each number: median of {args.repeats} runs of {args.frames} frames (256 warm-up frames without updates "
         "included), each run a fresh process; implementations interleaved. SB3 runs DQN (no dueling, "
@@ -191,7 +193,7 @@ def knob_effects(args: argparse.Namespace) -> None:
     fp32, bf16 = matmul_gflops(1), matmul_gflops(1, "bfloat16")
     lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
              f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
-             f"--envs {' '.join(args.envs)}`; {_cpu_model()}; commit {git_commit()}; 1 torch thread; "
+             f"--envs {' '.join(args.envs)}`; {cpu_model()}; commit {git_commit()}; 1 torch thread; "
              f"median of {args.repeats}, interleaved. A 256x512x256 matmul: {fp32:.0f} GFLOP/s in fp32, "
              f"{bf16:.0f} in bf16 ({bf16 / fp32:.1f}x).",
              "", "| env | knob | fps | ratio to defaults |", "|---|---|---|---|"]
@@ -215,16 +217,6 @@ def git_commit(tree: Path = ROOT) -> str:
         return subprocess.run(["git", *args], cwd=tree, capture_output=True, text=True, check=False).stdout.strip()
 
     return (git("rev-parse", "--short", "HEAD") or "unknown") + ("+changes" if git("status", "--porcelain", "-uno") else "")
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
-    except OSError:
-        pass
-    return f"{os.cpu_count()} cores"
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from conftest import TINY, make_config
 from torchrl_novelty.checkpoint import load_checkpoint
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.evaluate import evaluate
-from torchrl_novelty.metrics import METRICS, read_metrics
+from torchrl_novelty.metrics import METRICS, cpu_model, read_metrics
 from torchrl_novelty.train import NonFiniteError, train
 
 
@@ -15,6 +15,7 @@ def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
     summary = train(tiny_cfg("budget.max_episodes=3"), tmp_path)
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert summary["episodes"] == 3 and summary["stop_reason"] == "max_episodes" and not summary["solved"]
+    assert summary["machine"] == cpu_model() and summary["machine"].endswith("cores)")
     rows = read_metrics(tmp_path / "metrics.csv")
     assert [int(r["episode"]) for r in rows] == [1, 2, 3]
     assert set(rows[0]) == set(METRICS)

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 from torchrl.record.loggers import Logger, get_logger
 
-__all__ = ["METRICS", "TIMING", "MetricsWriter", "read_metrics"]
+__all__ = ["METRICS", "TIMING", "MetricsWriter", "cpu_model", "read_metrics"]
 
 METRICS = (
     "episode",
@@ -112,3 +113,19 @@ def read_metrics(path: str | Path) -> list[dict[str, str]]:
     """Reads ``metrics.csv`` (or ``timing.csv``) as a list of rows."""
     with open(path, newline="") as file:
         return list(csv.DictReader(file))
+
+
+def cpu_model() -> str:
+    """The machine's CPU and core count, to say where wall-clock numbers were measured.
+
+    Example:
+        >>> cpu_model()  # doctest: +SKIP
+        'AMD EPYC 9B14 (2 cores)'
+    """
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores"

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
-from torchrl_novelty.metrics import MetricsWriter
+from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
 
 __all__ = ["NonFiniteError", "Progress", "train"]
@@ -351,6 +351,7 @@ def _write_summary(
         "winning_score": winning_score,
         "threshold": parts.threshold,
         "wall_time": progress.wall_time,
+        "machine": cpu_model(),
         "env": cfg.env.id, "reward": cfg.reward.mode, "timing": cfg.timing.name, "seed": cfg.seed,
     }
     (run_dir / "summary.json").write_text(json.dumps(summary) + "\n")
