@@ -120,7 +120,7 @@ def cpu_model() -> str:
 
     Example:
         >>> cpu_model()  # doctest: +SKIP
-        'AMD EPYC 9B14 (2 cores)'
+        'Intel(R) Xeon(R) Processor @ 2.00GHz (2 cores)'
     """
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
