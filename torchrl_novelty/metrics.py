@@ -119,8 +119,8 @@ def cpu_model() -> str:
     """The machine's CPU and core count, to say where wall-clock numbers were measured.
 
     Example:
-        >>> cpu_model()  # doctest: +SKIP
-        'Intel(R) Xeon(R) Processor @ 2.00GHz (2 cores)'
+        >>> cpu_model().endswith("cores)")  # e.g. 'Intel(R) Xeon(R) Processor @ 2.00GHz (2 cores)'
+        True
     """
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
