@@ -1,4 +1,5 @@
-"""Per-episode metrics: ``metrics.csv`` and ``timing.csv`` in the run dir, plus a TorchRL logger.
+"""Per-episode metrics: ``metrics.csv`` and ``timing.csv`` in the run dir, plus a TorchRL logger;
+:func:`cpu_model` names the machine the wall-clock numbers come from.
 
 ``intrinsic_score`` is the episode's sum of intrinsic rewards: as stored with
 ``timing=stored``; with ``timing=update`` its next states scored in one batch, with
