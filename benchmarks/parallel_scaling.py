@@ -25,6 +25,8 @@ from pathlib import Path
 
 from throughput import git_commit
 
+from torchrl_novelty.metrics import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "parallel_scaling.md"
 
@@ -66,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         "# Two training jobs on two cores (joblib launcher) against one",
         "",
         f"Command: `python benchmarks/parallel_scaling.py --env {args.env} --frames {args.frames} "
-        f"--repeats {args.repeats}`; commit {git_commit()}; {os.cpu_count()} cores; each job 1 torch thread, "
+        f"--repeats {args.repeats}`; commit {git_commit()}; {cpu_model()}; each job 1 torch thread, "
         f"{args.frames} frames at the paper's settings; wall time of the whole sweep process; median of the repeats.",
         "",
         "| jobs | wall s (median) | all repeats | runs per hour |",

@@ -78,6 +78,9 @@ def test_any_override_reaches_the_components():
     ("reward.gamma_intrinsic=0", r"reward.gamma_intrinsic must be a number in \(0, 1\]; got 0"),
     ("agent.loss_function=huber", "agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
     ("agent.huber_delta=-1", "agent.huber_delta must be a number > 0; got -1"),
+    ("agent.huber_delta=10 agent.loss_function=logcosh",
+     "agent.huber_delta applies to agent.loss_function=smooth_l1 only; "
+     "got agent.huber_delta=10 with agent.loss_function=logcosh"),
     ("perf.precision=fp16", "perf.precision must be one of fp32, bf16, bf16_large; got 'fp16'"),
     ("perf.compile=maybe", "perf.compile must be true or false; got 'maybe'"),
     ("novelty.stats_window=0", "novelty.stats_window must be null or an integer >= 1; got 0"),
@@ -91,7 +94,7 @@ def test_any_override_reaches_the_components():
 ])
 def test_bad_values_stop_with_one_line_naming_the_key(override, message):
     with pytest.raises(ConfigError, match=message) as err:
-        validate(make_config(override))
+        validate(make_config(*override.split()))
     assert "\n" not in str(err.value)
 
 

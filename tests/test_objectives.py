@@ -268,6 +268,8 @@ def test_dual_mode_trains_a_dueling_actor_end_to_end():
     ({"loss_function": "huber"}, "loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
     ({"beta": -0.5}, "beta must be >= 0; got -0.5"),
     ({"huber_delta": 0.0}, "huber_delta must be > 0; got 0.0"),
+    ({"huber_delta": 10.0, "loss_function": "l2"},
+     "huber_delta applies to loss_function='smooth_l1' only; got huber_delta=10.0 with loss_function='l2'"),
     ({"gamma": 0.0}, r"gamma must be in \(0, 1\]; got 0.0"),
     ({"gamma": 1.5}, r"gamma must be in \(0, 1\]; got 1.5"),
     ({"gamma_intrinsic": -0.1}, r"gamma_intrinsic must be in \(0, 1\]; got -0.1"),

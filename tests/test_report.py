@@ -153,3 +153,17 @@ def test_labels_show_only_what_differs_from_the_defaults_of_the_runs_groups(tmp_
               if line.startswith("| Mountain")]
     # rnd forgets by default (stats_window=25600), the autoencoder does not
     assert sorted(labels) == ["novelty=rnd", "novelty=rnd, novelty.stats_window=None", "–"]
+
+
+def test_report_splits_training_speed_by_machine(tmp_path):
+    fast = {**_summary(True, 10, 1000, -80.0), "machine": "CPU A (2 cores)"}
+    slow = {**_summary(True, 10, 1000, -80.0), "wall_time": 40.0, "machine": "CPU B (2 cores)"}
+    _run_dir(tmp_path, "a", seed=0, summary=fast)
+    _run_dir(tmp_path, "b", seed=1, summary=slow)
+    _run_dir(tmp_path, "c", seed=2, summary={**slow, "wall_time": 20.0})
+    _run_dir(tmp_path, "d", seed=3, summary=_summary(True, 10, 500, -80.0))  # written before `machine`
+    _run_dir(tmp_path, "e", seed=4, summary={**fast, "stop_reason": "interrupted"})
+    text = write_report([tmp_path], None)
+    assert "| CPU A (2 cores) | MountainCar-v0 | 1 | 100 |" in text  # the interrupted run is left out
+    assert "| CPU B (2 cores) | MountainCar-v0 | 2 | 38 [31, 44] |" in text  # 1000/40 and 1000/20 frames/s
+    assert "| not recorded | MountainCar-v0 | 1 | 50 |" in text

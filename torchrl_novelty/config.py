@@ -107,8 +107,12 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "agent.tau", lambda v: _is_number(v) and 0 < v <= 1, unit)
     _require(cfg, "agent.gamma", lambda v: _is_number(v) and 0 < v <= 1, unit)
     _require(cfg, "agent.double_dqn", lambda v: isinstance(v, bool), "true or false")
-    _require(cfg, "agent.loss_function", lambda v: v in LOSS_FUNCTIONS, f"one of {', '.join(LOSS_FUNCTIONS)}")
-    _require(cfg, "agent.huber_delta", lambda v: _is_number(v) and v > 0, "a number > 0")
+    loss_function = _require(cfg, "agent.loss_function", lambda v: v in LOSS_FUNCTIONS,
+                             f"one of {', '.join(LOSS_FUNCTIONS)}")
+    delta = _require(cfg, "agent.huber_delta", lambda v: _is_number(v) and v > 0, "a number > 0")
+    if loss_function != "smooth_l1" and delta != 1.0:
+        raise ConfigError(f"agent.huber_delta applies to agent.loss_function=smooth_l1 only; "
+                          f"got agent.huber_delta={delta} with agent.loss_function={loss_function}")
     _require(cfg, "agent.target_init", lambda v: v in ("copy", "independent"), "one of copy, independent")
 
     batch_size = _require(cfg, "buffer.batch_size", lambda v: _is_int(v) and v >= 1, "an integer >= 1")

@@ -70,9 +70,9 @@ class DualRewardDQNLoss(LossModule):
         beta: weight of the intrinsic reward (``sum``) or head (``dual``), ``>= 0``.
         double_dqn: pick ``a*`` with the online network.
         loss_function: one of :data:`LOSS_FUNCTIONS` (the authors' code used ``"logcosh"``).
-        huber_delta: ``smooth_l1`` only: the error past which a sample's gradient stops
-            growing (Huber's delta, ``> 0``); below it the loss is ``0.5 * error ** 2``.
-            At 1 this is torchrl's ``smooth_l1``.
+        huber_delta: ``smooth_l1`` only (other losses reject a value other than 1): the
+            error past which a sample's gradient stops growing (Huber's delta, ``> 0``); below
+            it the loss is ``0.5 * error ** 2``. At 1 this is torchrl's ``smooth_l1``.
         intrinsic_episodic: whether termination stops the intrinsic bootstrap (``dual``).
         action_space: ``"categorical"`` or ``"one-hot"``; read from ``value_network``
             when it has an ``action_space`` attribute.
@@ -164,6 +164,11 @@ class DualRewardDQNLoss(LossModule):
             raise ValueError(f"beta must be >= 0; got {beta!r}")
         if not huber_delta > 0:
             raise ValueError(f"huber_delta must be > 0; got {huber_delta!r}")
+        if loss_function != "smooth_l1" and huber_delta != 1.0:
+            raise ValueError(
+                f"huber_delta applies to loss_function='smooth_l1' only; got huber_delta={huber_delta!r} "
+                f"with loss_function={loss_function!r}"
+            )
         action_space = action_space or getattr(value_network, "action_space", None)
         if action_space not in ("categorical", "one-hot"):
             raise ValueError(

@@ -6,7 +6,8 @@ override whose value differs between runs (seeds pool; the ``budget`` does not
 split a group, it is a column: a run stopped by its frame cap counts as not
 solved). A group's row gives the success rate with a 95% Wilson interval,
 episodes and frames to solve (median and IQR), the winning score (mean ± std over solved runs, as the paper reports it),
-the wall time, and optionally a greedy evaluation of every winner. Runs without
+the wall time, and optionally a greedy evaluation of every winner; a second table gives the
+training speed per machine (``summary.json``'s ``machine``). Runs without
 a ``summary.json`` are listed as running or died; the report works on partial sweeps.
 ``--curves DIR`` also draws each env's learning curves (needs the ``[plots]`` extra).
 """
@@ -280,6 +281,22 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     ])
 
 
+def _speed_by_machine(records: list[RunRecord]) -> list[str]:
+    """Training frames per wall second of the finished runs, per machine and env (the wall
+    column pools whatever machines a group's runs ran on)."""
+    speeds: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for record in records:
+        if record.finished and record.summary["wall_time"] > 0:
+            machine = record.summary.get("machine", "not recorded")
+            speeds[machine, record.env].append(record.summary["frames"] / record.summary["wall_time"])
+    lines = ["Training speed (frames per wall second, all configs pooled: median [IQR]; runs written",
+             "before `summary.json` named its machine show as not recorded):", "",
+             "| machine | env | runs | frames/s |", "|---|---|---|---|"]
+    for (machine, env), values in sorted(speeds.items()):
+        lines.append(f"| {machine} | {env} | {len(values)} | {_median_iqr(values)} |")
+    return lines
+
+
 def _write_curves(groups: dict[GroupKey, list[RunRecord]], curves: Path,
                   out: Path | None) -> list[str]:
     """Draws one learning-curve figure per env under ``curves``; returns the markdown linking them."""
@@ -336,6 +353,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
     ]
     for (env, reward, timing, extra), runs in sorted(groups.items()):
         lines.append(_group_row(env, reward, timing, extra, runs, evaluate_episodes))
+    if any(r.finished for r in records):
+        lines += ["", *_speed_by_machine(records)]
     if curves is not None:
         lines += ["", *_write_curves(groups, Path(curves), out)]
     unfinished = [r for r in records if not r.finished]
