@@ -7,6 +7,12 @@ given dirs and writes, per env, the winning score by episodes-to-solve, the
 scores of the 10 episodes before the win, and the correlation of the winning
 score with log(episodes to solve).
 
+Runs made with another threshold than the paper's (``env.threshold=-92``: the authors'
+notebooks say "For 'Acrobot-v1' the threshold is -92", where the paper's Table 3 says
+-100) are left out of those tables and get their own: each run scored at both
+thresholds. A run trains the same whatever its threshold until it stops, so its first
+episode above the lower threshold is the one a run stopped there would have won with.
+
 Example:
     python benchmarks/winning_scores.py benchmarks/results/runs
 """
@@ -19,7 +25,7 @@ import math
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.report import collect_runs
+from torchrl_novelty.report import PAPER, RunRecord, collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winning_scores.md"
@@ -33,6 +39,27 @@ def crossing(metrics_csv: Path, before: int = 10) -> dict[str, float]:
     return {"episodes": len(scores), "winning": scores[-1],
             "previous_mean": statistics.mean(previous) if previous else math.nan,
             "previous_best": max(previous) if previous else math.nan}
+
+
+def first_above(metrics_csv: Path, threshold: float) -> tuple[int, float] | None:
+    """The first episode whose return is above ``threshold`` and that return, or ``None``."""
+    for episode, row in enumerate(csv.DictReader(metrics_csv.open()), start=1):
+        if float(row["score"]) > threshold:
+            return episode, float(row["score"])
+    return None
+
+
+def two_thresholds(runs: list[RunRecord], paper: float, own: float) -> list[str]:
+    """Markdown lines: the runs stopped at ``own`` scored at the paper's threshold and at their own."""
+    lines = ["| threshold | solved | episodes to solve, median | winning score, mean ± std |", "|---|---|---|---|"]
+    for threshold in (paper, own):
+        crossings = [c for c in (first_above(run.path / "metrics.csv", threshold) for run in runs) if c]
+        scores = [score for _, score in crossings]
+        spread = statistics.pstdev(scores) if len(scores) > 1 else 0.0
+        mean = f"{statistics.mean(scores):.2f} ± {spread:.2f}" if scores else "–"
+        episodes = f"{statistics.median(e for e, _ in crossings):g}" if crossings else "–"
+        lines.append(f"| {threshold:g} | {len(crossings)}/{len(runs)} | {episodes} | {mean} |")
+    return lines
 
 
 def _pearson(x: list[float], y: list[float]) -> float:
@@ -66,13 +93,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dirs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
-    solved = [record for record in collect_runs(args.dirs) if record.summary and record.summary["solved"]]
+    finished = [record for record in collect_runs(args.dirs) if record.finished]
+    own_threshold = [r for r in finished if r.env in PAPER and r.summary["threshold"] != PAPER[r.env][0]]
+    solved = [r for r in finished if r.summary["solved"] and r not in own_threshold]
     lines = ["# Winning score against the episode of the crossing", "",
              f"Command: `python benchmarks/winning_scores.py {' '.join(map(str, args.dirs))}`. Every solved run "
-             "of every config (reward modes, timings, detectors, overrides) pooled per env.", ""]
+             "of every config (reward modes, timings, detectors, overrides) at the paper's threshold pooled per env.", ""]
     for env in sorted({record.env for record in solved}):
         rows = [crossing(record.path / "metrics.csv") for record in solved if record.env == env]
         lines += [f"## {env}", "", *table(rows), ""]
+    cells: dict[tuple[str, str, float], list[RunRecord]] = {}
+    for record in own_threshold:
+        cells.setdefault((record.env, record.timing, record.summary["threshold"]), []).append(record)
+    for (env, timing, threshold), runs in sorted(cells.items()):
+        lines += [f"## {env}, timing={timing}, runs stopped at {threshold:g} (paper: {PAPER[env][0]})", "",
+                  "Finished runs, each scored at its first episode above either threshold.", "",
+                  *two_thresholds(runs, PAPER[env][0], threshold), ""]
     args.out.write_text("\n".join(lines))
     print("\n".join(lines))
     return 0
