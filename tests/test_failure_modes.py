@@ -60,6 +60,7 @@ def test_the_table_counts_each_kind_and_lists_each_unsolved_run(failure_modes, t
     text = out.read_text()
     assert f"| {CELL} | 2 | 1 | 1 | 0 | 0.200 / 0.000 / – |" in text
     assert "| mountaincar-intrinsic-update/seed1 | silent | max_episodes | 1000 | 0.000 | 100% | -200 |" in text
+    assert f"Command: `python benchmarks/failure_modes.py {tmp_path} --last 5 --out {out}` (last 5 episodes" in text
 
 
 def test_cells_are_the_reports_groups_not_the_run_dirs(failure_modes, tmp_path):

@@ -1,5 +1,7 @@
 """benchmarks/winning_scores.py: the crossing of a solved run, and the table by episodes to solve."""
 
+import json
+
 import pytest
 
 from conftest import ROOT, load_script
@@ -31,3 +33,30 @@ def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes(winning_sc
 def test_a_constant_winning_score_has_no_correlation(winning_scores):
     rows = [{"episodes": e, "winning": 500.0, "previous_mean": 60.0, "previous_best": 100.0} for e in (300, 600, 900)]
     assert winning_scores.table(rows)[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): nan")
+
+
+def _acrobot_run(root, seed, scores, threshold):
+    path = root / f"seed{seed}"
+    path.mkdir()
+    (path / "config.yaml").write_text(
+        f"seed: {seed}\nenv:\n  id: Acrobot-v1\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n")
+    (path / "metrics.csv").write_text("episode,score\n" + "".join(f"{i + 1},{s}\n" for i, s in enumerate(scores)))
+    solved = scores[-1] > threshold
+    (path / "summary.json").write_text(json.dumps({
+        "solved": solved, "stop_reason": "solved" if solved else "max_frames", "episodes": len(scores),
+        "frames": 100 * len(scores), "winning_score": scores[-1] if solved else None, "threshold": threshold,
+        "wall_time": 1.0}))
+
+
+def test_runs_stopped_at_another_threshold_are_scored_at_both(winning_scores, tmp_path):
+    _acrobot_run(tmp_path, 0, [-300.0, -97.0, -120.0, -88.0], threshold=-92)
+    _acrobot_run(tmp_path, 1, [-300.0, -200.0, -84.0], threshold=-92)
+    _acrobot_run(tmp_path, 2, [-300.0, -95.0, -99.0], threshold=-92)  # crossed -100 only, then hit its cap
+    _acrobot_run(tmp_path, 3, [-300.0, -90.0], threshold=-100)  # the paper's threshold: the pooled table
+    out = tmp_path / "winning_scores.md"
+    assert winning_scores.main([str(tmp_path), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| 1–19 | 1 | -90.0 ± 0.0 |" in text
+    assert "## Acrobot-v1, timing=update, runs stopped at -92 (paper: -100)" in text
+    assert "| -100 | 3/3 | 2 | -92.00 ± 5.72 |" in text  # -97, -84, -95
+    assert "| -92 | 2/3 | 3.5 | -86.00 ± 2.00 |" in text  # -88, -84
