@@ -94,11 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     finished = [record for record in collect_runs(args.dirs) if record.finished]
-    own_threshold = [r for r in finished if r.env in PAPER and r.summary["threshold"] != PAPER[r.env][0]]
+    own_threshold = [r for r in finished
+                     if r.env in PAPER and r.summary.get("threshold", PAPER[r.env][0]) != PAPER[r.env][0]]
     solved = [r for r in finished if r.summary["solved"] and r not in own_threshold]
     lines = ["# Winning score against the episode of the crossing", "",
              f"Command: `python benchmarks/winning_scores.py {' '.join(map(str, args.dirs))}`. Every solved run "
-             "of every config (reward modes, timings, detectors, overrides) at the paper's threshold pooled per env.", ""]
+             "of every config (reward modes, timings, detectors, overrides) at the paper's threshold pooled per "
+             "env.", ""]
     for env in sorted({record.env for record in solved}):
         rows = [crossing(record.path / "metrics.csv") for record in solved if record.env == env]
         lines += [f"## {env}", "", *table(rows), ""]
