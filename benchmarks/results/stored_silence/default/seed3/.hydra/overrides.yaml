@@ -1,0 +1,6 @@
+- env=mountaincar
+- timing=stored
+- seed=3
+- budget.max_episodes=30
+- logger.progress=false
+- logger.backend=none

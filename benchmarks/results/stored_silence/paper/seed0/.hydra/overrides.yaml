@@ -1,0 +1,7 @@
+- +experiment=paper
+- env=mountaincar
+- timing=stored
+- seed=0
+- budget.max_episodes=30
+- logger.progress=false
+- logger.backend=none
