@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
+import sys
 from pathlib import Path
 
 from torchrl_novelty.report import RunRecord, collect_runs, group_name, group_runs
@@ -95,9 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.last < 1 or args.silent <= 0:
         parser.error(f"--last must be >= 1 and --silent > 0; got --last {args.last}, --silent {args.silent}")
     cells = classify(collect_runs(args.dirs), args.last, args.silent)
-    options = [f"--{name} {value}" for name, value, default in
-               (("last", args.last, 100), ("silent", args.silent, 0.01), ("out", args.out, OUT)) if value != default]
-    command = " ".join([*map(str, args.dirs), *options])
+    command = " ".join(argv if argv is not None else sys.argv[1:])
     lines = ["# How unsolved runs fail", "",
              f"Command: `python benchmarks/failure_modes.py {command}` (last {args.last} "
              f"episodes; silent: half of them without reward, or below {args.silent:g} per step). Finished runs with an intrinsic score only.",

@@ -32,28 +32,36 @@ OUT = ROOT / "benchmarks" / "results" / "winning_scores.md"
 BINS = ((1, 20), (20, 40), (40, 100), (100, 300), (300, 2001))
 
 
+def returns(metrics_csv: Path) -> list[float]:
+    """The extrinsic return of every episode of a run, in order."""
+    return [float(row["score"]) for row in csv.DictReader(metrics_csv.open())]
+
+
+def _own_threshold(record: RunRecord) -> bool:
+    """Whether the run stopped at another threshold than the paper's (a summary without one: the paper's)."""
+    return record.env in PAPER and record.summary.get("threshold", PAPER[record.env][0]) != PAPER[record.env][0]
+
+
 def crossing(metrics_csv: Path, before: int = 10) -> dict[str, float]:
     """The winning (last) episode of a solved run and the ``before`` episodes that preceded it."""
-    scores = [float(row["score"]) for row in csv.DictReader(metrics_csv.open())]
+    scores = returns(metrics_csv)
     previous = scores[-before - 1:-1]
     return {"episodes": len(scores), "winning": scores[-1],
             "previous_mean": statistics.mean(previous) if previous else math.nan,
             "previous_best": max(previous) if previous else math.nan}
 
 
-def first_above(metrics_csv: Path, threshold: float) -> tuple[int, float] | None:
-    """The first episode whose return is above ``threshold`` and that return, or ``None``."""
-    for episode, row in enumerate(csv.DictReader(metrics_csv.open()), start=1):
-        if float(row["score"]) > threshold:
-            return episode, float(row["score"])
-    return None
+def first_above(scores: list[float], threshold: float) -> tuple[int, float] | None:
+    """The first episode (from 1) whose return is above ``threshold`` and that return, or ``None``."""
+    return next(((episode, score) for episode, score in enumerate(scores, start=1) if score > threshold), None)
 
 
 def two_thresholds(runs: list[RunRecord], paper: float, own: float) -> list[str]:
     """Markdown lines: the runs stopped at ``own`` scored at the paper's threshold and at their own."""
+    scores_per_run = [returns(run.path / "metrics.csv") for run in runs]
     lines = ["| threshold | solved | episodes to solve, median | winning score, mean ± std |", "|---|---|---|---|"]
     for threshold in (paper, own):
-        crossings = [c for c in (first_above(run.path / "metrics.csv", threshold) for run in runs) if c]
+        crossings = [c for c in (first_above(scores, threshold) for scores in scores_per_run) if c]
         scores = [score for _, score in crossings]
         spread = statistics.pstdev(scores) if len(scores) > 1 else 0.0
         mean = f"{statistics.mean(scores):.2f} ± {spread:.2f}" if scores else "–"
@@ -94,9 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     finished = [record for record in collect_runs(args.dirs) if record.finished]
-    own_threshold = [r for r in finished
-                     if r.env in PAPER and r.summary.get("threshold", PAPER[r.env][0]) != PAPER[r.env][0]]
-    solved = [r for r in finished if r.summary["solved"] and r not in own_threshold]
+    own_threshold = [r for r in finished if _own_threshold(r)]
+    solved = [r for r in finished if r.summary["solved"] and not _own_threshold(r)]
     lines = ["# Winning score against the episode of the crossing", "",
              f"Command: `python benchmarks/winning_scores.py {' '.join(map(str, args.dirs))}`. Every solved run "
              "of every config (reward modes, timings, detectors, overrides) at the paper's threshold pooled per "
