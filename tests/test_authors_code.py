@@ -1,0 +1,106 @@
+"""benchmarks/authors_code.py on a tiny notebook shaped like the authors' (no TensorFlow needed)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+
+import pytest
+
+from conftest import ROOT, load_script
+
+authors_code = load_script(ROOT / "benchmarks" / "authors_code.py")
+code_cells, main = authors_code.code_cells, authors_code.main
+
+CELLS = [
+    "%env TF_FORCE_GPU_ALLOW_GROWTH=true\nimport wandb\nimport gymnasium\nimport numpy as np",
+    "wandb.login()\nsweep_config = {'parameters': {'epochs': {'value': 2000}, 'temp_init': {'value': 0.5}}}\n"
+    "sweep_id = wandb.sweep(sweep_config, project='p')",
+    """
+def run(config=None):
+    with wandb.init(config=config):
+        config = wandb.config
+        env = gymnasium.make('MountainCar-v0')
+        for epoch in range(config.epochs):
+            env.reset()
+            done, truncated, steps, score = False, False, 0, 0.0
+            while not (done or truncated):
+                _, reward, done, truncated, _ = env.step(0)
+                score += reward
+                steps += 1
+                wandb.log({'dqn_loss': 0.1}, commit=False)
+            wandb.log({'score': score, 'int_score': 2.0 * epoch, 'steps': steps,
+                       'temperature': config.temp_init}, commit=True, step=epoch)
+            print(f'Int reward - Mean: [[{epoch}.5]], Stddev: [[1e-3]], Count: <tf.Variable \\'count:0\\' shape=() numpy={steps}>')
+            print('an unrelated line')
+            if score > env.spec.reward_threshold:
+                break
+""",
+    "wandb.agent('sweep', run, count=74)",
+]
+
+
+@pytest.fixture
+def notebook(tmp_path):
+    cells = [{"cell_type": "markdown", "source": ["# title"]}]
+    cells += [{"cell_type": "code", "source": [source]} for source in CELLS]
+    path = tmp_path / "nb.ipynb"
+    path.write_text(json.dumps({"cells": cells}))
+    return path
+
+
+def test_code_cells_drop_ipython_and_wandb_service_lines(notebook):
+    cells = code_cells(notebook)
+    assert len(cells) == 4
+    text = "\n".join(cells)
+    for gone in ("%env", "wandb.login(", "wandb.sweep(", "wandb.agent("):
+        assert gone not in text
+    assert "sweep_config = " in text and "def run(" in text
+
+
+def test_runs_the_notebook_on_the_requested_env_and_writes_its_episodes(notebook, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("TF_USE_LEGACY_KERAS", "1")
+    out = tmp_path / "run"
+    summary = main([str(notebook), "--env", "CartPole-v1", "--episodes", "3", "--seed", "1", "--out", str(out)])
+    with (out / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    # CartPole pushed left falls within ~10 steps: the notebook's MountainCar id was replaced
+    lengths = [int(r["length"]) for r in rows]
+    assert len(rows) == 3 and all(n < 50 for n in lengths)
+    assert [int(r["frames"]) for r in rows] == [sum(lengths[:i + 1]) for i in range(3)]
+    assert [float(r["reward_mean"]) for r in rows] == [0.5, 1.5, 2.5]
+    assert [float(r["reward_std"]) for r in rows] == [1e-3] * 3
+    assert [int(float(r["reward_count"])) for r in rows] == lengths
+    assert [float(r["intrinsic_score"]) for r in rows] == [0.0, 2.0, 4.0]
+    assert [float(r["temperature"]) for r in rows] == [0.5] * 3
+    walls = [float(r["wall_time"]) for r in rows]
+    assert walls == sorted(walls) and walls[0] >= 0
+    assert summary["solved"] is False and summary["winning_score"] is None
+    assert summary["threshold"] == 475.0 and summary["episodes"] == 3 and summary["frames"] == sum(lengths)
+    assert json.loads((out / "summary.json").read_text()) == summary
+    assert "an unrelated line" in capsys.readouterr().out
+    assert "wandb" not in sys.modules or not hasattr(sys.modules["wandb"], "rows")
+
+
+def test_same_seed_same_episodes(notebook, tmp_path, monkeypatch):
+    monkeypatch.setenv("TF_USE_LEGACY_KERAS", "1")
+    runs = [main([str(notebook), "--env", "CartPole-v1", "--episodes", "2", "--seed", "4",
+                  "--out", str(tmp_path / name)]) for name in ("a", "b")]
+    assert runs[0]["frames"] == runs[1]["frames"]
+    episodes = []
+    for name in ("a", "b"):
+        with (tmp_path / name / "metrics.csv").open() as f:
+            episodes.append([{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)])
+    assert episodes[0] == episodes[1]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["missing.ipynb", "--out", "x"], "notebook not found: missing.ipynb"),
+    (["{nb}", "--episodes", "0", "--out", "x"], "--episodes must be >= 1; got 0"),
+    (["{nb}", "--env", "NoSuchEnv-v9", "--out", "x"], "--env 'NoSuchEnv-v9'"),
+])
+def test_bad_arguments_name_the_value(notebook, args, message, capsys):
+    with pytest.raises(SystemExit):
+        main([a.format(nb=notebook) for a in args])
+    assert message in capsys.readouterr().err
