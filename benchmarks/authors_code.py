@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import linecache
 import os
 import re
 import sys
@@ -138,8 +139,11 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int, log=prin
     real_wandb = sys.modules.get("wandb")
     sys.modules["wandb"] = recorder
     try:
-        for cell in code_cells(notebook):
-            exec(compile(cell, str(notebook), "exec"), namespace)
+        for number, cell in enumerate(code_cells(notebook)):
+            # in linecache, so that AutoGraph can read the source of the notebook's methods as in Jupyter
+            filename = f"{notebook}#cell{number}"
+            linecache.cache[filename] = (len(cell), None, cell.splitlines(True), filename)
+            exec(compile(cell, filename, "exec"), namespace)
             if "tf" in namespace and not namespace.get("_seeded"):
                 namespace["tf"].random.set_seed(seed)
                 namespace["_seeded"] = True
