@@ -37,6 +37,7 @@ import re
 import sys
 import time
 import types
+from collections.abc import Callable
 from pathlib import Path
 
 #: Notebook lines that only make sense in IPython or against the wandb service.
@@ -115,21 +116,21 @@ def make_gymnasium(real, env_id: str, seed: int) -> types.SimpleNamespace:
     return types.SimpleNamespace(make=make)
 
 
-def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int, log=print) -> list[dict]:
-    """Runs the notebook's ``run()`` for ``episodes`` episodes; returns one dict per episode."""
+def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
+                 on_episode: Callable[[dict], None], log: Callable[..., None] = print) -> None:
+    """Runs the notebook's ``run()`` for ``episodes`` episodes, calling ``on_episode`` after each."""
     os.environ.setdefault("TF_USE_LEGACY_KERAS", "1")
     import gymnasium
     import numpy as np
 
     recorder = Recorder(episodes)
-    stats: list[dict] = []
 
     def record_print(*args, **kwargs) -> None:
         text = " ".join(map(str, args))
         match = STATS_LINE.search(text)
         if match:
             mean, std, count = (_first_number(group) for group in match.groups())
-            stats.append({"reward_mean": mean, "reward_std": std, "reward_count": count})
+            on_episode({**recorder.rows[-1], "reward_mean": mean, "reward_std": std, "reward_count": count})
         else:
             log(text, **kwargs)
 
@@ -154,30 +155,44 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int, log=prin
             del sys.modules["wandb"]
         else:
             sys.modules["wandb"] = real_wandb
-    return [{**row, **stat} for row, stat in zip(recorder.rows, stats)]
 
 
-def write_run(rows: list[dict], out: Path, meta: dict) -> dict:
-    """Writes ``metrics.csv`` (one row per episode) and ``summary.json``; returns the summary."""
-    out.mkdir(parents=True, exist_ok=True)
-    fields = ["episode", "frames", "length", "score", "intrinsic_score", "temperature",
-              "reward_mean", "reward_std", "reward_count", "wall_time"]
-    frames = 0
-    with (out / "metrics.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        for episode, row in enumerate(rows, start=1):
-            frames += int(row["steps"])
-            writer.writerow({"episode": episode, "frames": frames, "length": int(row["steps"]),
-                             "score": row["score"], "intrinsic_score": row["int_score"],
-                             "temperature": row["temperature"], "reward_mean": row.get("reward_mean"),
-                             "reward_std": row.get("reward_std"), "reward_count": row.get("reward_count"),
-                             "wall_time": round(row["wall_time"], 3)})
-    solved = bool(rows) and rows[-1]["score"] > meta["threshold"]
-    summary = {"solved": solved, "episodes": len(rows), "frames": frames,
-               "winning_score": rows[-1]["score"] if solved else None, **meta}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    return summary
+class EpisodeLog:
+    """``metrics.csv`` written one episode at a time (nothing lost on interruption), then ``summary.json``."""
+
+    FIELDS = ("episode", "frames", "length", "score", "intrinsic_score", "temperature",
+              "reward_mean", "reward_std", "reward_count", "wall_time")
+
+    def __init__(self, out: Path, threshold: float) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self.out, self.threshold = out, threshold
+        self.episodes, self.frames, self.last_score = 0, 0, None
+        self._file = (out / "metrics.csv").open("w", newline="")
+        self._writer = csv.DictWriter(self._file, fieldnames=self.FIELDS)
+        self._writer.writeheader()
+
+    def append(self, row: dict) -> dict:
+        """Writes one episode (a committed ``wandb.log`` with the reward statistics); returns the csv row."""
+        self.episodes += 1
+        self.frames += int(row["steps"])
+        self.last_score = row["score"]
+        line = {"episode": self.episodes, "frames": self.frames, "length": int(row["steps"]),
+                "score": row["score"], "intrinsic_score": row["int_score"], "temperature": row["temperature"],
+                "reward_mean": row["reward_mean"], "reward_std": row["reward_std"],
+                "reward_count": row["reward_count"], "wall_time": round(row["wall_time"], 3)}
+        self._writer.writerow(line)
+        self._file.flush()
+        return line
+
+    def close(self, meta: dict, stop_reason: str) -> dict:
+        """Writes ``summary.json``; returns it."""
+        self._file.close()
+        solved = self.last_score is not None and self.last_score > self.threshold
+        summary = {"solved": solved, "stop_reason": "solved" if solved else stop_reason,
+                   "episodes": self.episodes, "frames": self.frames,
+                   "winning_score": self.last_score if solved else None, "threshold": self.threshold, **meta}
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        return summary
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -197,11 +212,22 @@ def main(argv: list[str] | None = None) -> dict:
         threshold = gymnasium.spec(args.env).reward_threshold
     except Exception as error:  # gymnasium raises several kinds for an unknown id
         parser.error(f"--env {args.env!r}: {error}")
-    start = time.perf_counter()
-    rows = run_notebook(args.notebook, args.env, args.episodes, args.seed)
-    meta = {"threshold": threshold, "env": args.env, "notebook": args.notebook.name, "seed": args.seed,
-            "wall_time": time.perf_counter() - start, "command": " ".join(sys.argv)}
-    summary = write_run(rows, args.out, meta)
+    episodes = EpisodeLog(args.out, threshold)
+
+    def progress(row: dict) -> None:
+        line = episodes.append(row)
+        print(f"episode {line['episode']}/{args.episodes}: score {line['score']:.0f}, intrinsic "
+              f"{line['intrinsic_score']:.3f}, reward mean {line['reward_mean']:.4g} std {line['reward_std']:.4g}, "
+              f"{line['frames']} frames, {line['wall_time']:.0f} s", flush=True)
+
+    start, stop_reason = time.perf_counter(), "interrupted"
+    try:
+        run_notebook(args.notebook, args.env, args.episodes, args.seed, progress)
+        stop_reason = "max_episodes"
+    finally:
+        meta = {"env": args.env, "notebook": args.notebook.name, "seed": args.seed,
+                "wall_time": time.perf_counter() - start, "command": " ".join(sys.argv)}
+        summary = episodes.close(meta, stop_reason)
     print(json.dumps(summary))
     return summary
 

@@ -15,7 +15,8 @@ code_cells, main = authors_code.code_cells, authors_code.main
 
 CELLS = [
     "%env TF_FORCE_GPU_ALLOW_GROWTH=true\nimport wandb\nimport gymnasium\nimport numpy as np",
-    "wandb.login()\nsweep_config = {'parameters': {'epochs': {'value': 2000}, 'temp_init': {'value': 0.5}}}\n"
+    "wandb.login()\nsweep_config = {'parameters': {'epochs': {'value': 2000}, 'temp_init': {'value': 0.5},\n"
+    "                                'interrupt_at': {'value': INTERRUPT_AT}}}\n"
     "sweep_id = wandb.sweep(sweep_config, project='p')",
     """
 def run(config=None):
@@ -36,18 +37,24 @@ def run(config=None):
             print('an unrelated line')
             if score > env.spec.reward_threshold:
                 break
+            if epoch == config.interrupt_at:
+                raise KeyboardInterrupt
 """,
     "wandb.agent('sweep', run, count=74)",
 ]
 
 
-@pytest.fixture
-def notebook(tmp_path):
+def _notebook(path, interrupt_at=-1):
     cells = [{"cell_type": "markdown", "source": ["# title"]}]
-    cells += [{"cell_type": "code", "source": [source]} for source in CELLS]
-    path = tmp_path / "nb.ipynb"
+    cells += [{"cell_type": "code", "source": [source.replace("INTERRUPT_AT", str(interrupt_at))]}
+              for source in CELLS]
     path.write_text(json.dumps({"cells": cells}))
     return path
+
+
+@pytest.fixture
+def notebook(tmp_path):
+    return _notebook(tmp_path / "nb.ipynb")
 
 
 def test_code_cells_drop_ipython_and_wandb_service_lines(notebook):
@@ -77,9 +84,12 @@ def test_runs_the_notebook_on_the_requested_env_and_writes_its_episodes(notebook
     walls = [float(r["wall_time"]) for r in rows]
     assert walls == sorted(walls) and walls[0] >= 0
     assert summary["solved"] is False and summary["winning_score"] is None
+    assert summary["stop_reason"] == "max_episodes"
     assert summary["threshold"] == 475.0 and summary["episodes"] == 3 and summary["frames"] == sum(lengths)
     assert json.loads((out / "summary.json").read_text()) == summary
-    assert "an unrelated line" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "an unrelated line" in printed
+    assert "episode 2/3: score " in printed and "reward mean 1.5 std 0.001" in printed
     assert "wandb" not in sys.modules or not hasattr(sys.modules["wandb"], "rows")
 
 
@@ -93,6 +103,18 @@ def test_same_seed_same_episodes(notebook, tmp_path, monkeypatch):
         with (tmp_path / name / "metrics.csv").open() as f:
             episodes.append([{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)])
     assert episodes[0] == episodes[1]
+
+
+def test_interrupted_run_keeps_its_episodes(tmp_path, monkeypatch):
+    monkeypatch.setenv("TF_USE_LEGACY_KERAS", "1")
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        main([str(_notebook(tmp_path / "nb.ipynb", interrupt_at=1)), "--env", "CartPole-v1", "--episodes", "5",
+              "--out", str(out)])
+    with (out / "metrics.csv").open() as f:
+        assert [r["episode"] for r in csv.DictReader(f)] == ["1", "2"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted" and summary["episodes"] == 2
 
 
 @pytest.mark.parametrize("args, message", [
