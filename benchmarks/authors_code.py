@@ -29,6 +29,7 @@ Example:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import linecache
@@ -57,8 +58,9 @@ def code_cells(notebook: Path) -> list[str]:
 class Recorder:
     """Stands in for ``wandb``: keeps the sweep's config and one row per committed ``log``."""
 
-    def __init__(self, episodes: int) -> None:
+    def __init__(self, episodes: int, namespace: dict) -> None:
         self.episodes = episodes
+        self._namespace = namespace
         self.config: types.SimpleNamespace | None = None
         self.rows: list[dict] = []
         self._pending: dict = {}
@@ -71,7 +73,7 @@ class Recorder:
         values["epochs"] = self.episodes
         self.config = types.SimpleNamespace(**values)
         self._start = time.perf_counter()
-        return _NullContext()
+        return contextlib.nullcontext()
 
     def log(self, data: dict, commit: bool | None = None, step: int | None = None) -> None:
         self._pending.update({k: _scalar(v) for k, v in data.items()})
@@ -79,17 +81,6 @@ class Recorder:
             self._pending["wall_time"] = time.perf_counter() - self._start
             self.rows.append(self._pending)
             self._pending = {}
-
-    def bind(self, namespace: dict) -> None:
-        self._namespace = namespace
-
-
-class _NullContext:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        return None
 
 
 def _first_number(text: str) -> float:
@@ -123,7 +114,8 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
     import gymnasium
     import numpy as np
 
-    recorder = Recorder(episodes)
+    namespace: dict = {"__name__": "authors_notebook"}
+    recorder = Recorder(episodes, namespace)
 
     def record_print(*args, **kwargs) -> None:
         text = " ".join(map(str, args))
@@ -134,9 +126,9 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
         else:
             log(text, **kwargs)
 
-    namespace: dict = {"__name__": "authors_notebook", "print": record_print}
-    recorder.bind(namespace)
+    namespace["print"] = record_print
     np.random.seed(seed)
+    tf_seeded = False
     real_wandb = sys.modules.get("wandb")
     sys.modules["wandb"] = recorder
     try:
@@ -145,9 +137,9 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
             filename = f"{notebook}#cell{number}"
             linecache.cache[filename] = (len(cell), None, cell.splitlines(True), filename)
             exec(compile(cell, filename, "exec"), namespace)
-            if "tf" in namespace and not namespace.get("_seeded"):
+            if "tf" in namespace and not tf_seeded:
                 namespace["tf"].random.set_seed(seed)
-                namespace["_seeded"] = True
+                tf_seeded = True
         namespace["gymnasium"] = make_gymnasium(gymnasium, env_id, seed)
         namespace["run"]()
     finally:
