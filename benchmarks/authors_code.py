@@ -56,13 +56,13 @@ def code_cells(notebook: Path) -> list[str]:
 
 
 class Recorder:
-    """Stands in for ``wandb``: keeps the sweep's config and one row per committed ``log``."""
+    """Stands in for ``wandb``: keeps the sweep's config and the last committed ``log`` (the last episode)."""
 
     def __init__(self, episodes: int, namespace: dict) -> None:
         self.episodes = episodes
         self._namespace = namespace
         self.config: types.SimpleNamespace | None = None
-        self.rows: list[dict] = []
+        self.last: dict = {}
         self._pending: dict = {}
         self.plot = types.SimpleNamespace(scatter=lambda *args, **kwargs: None)
         self.Table = lambda *args, **kwargs: None
@@ -79,7 +79,7 @@ class Recorder:
         self._pending.update({k: _scalar(v) for k, v in data.items()})
         if commit:
             self._pending["wall_time"] = time.perf_counter() - self._start
-            self.rows.append(self._pending)
+            self.last = self._pending
             self._pending = {}
 
 
@@ -122,7 +122,7 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
         match = STATS_LINE.search(text)
         if match:
             mean, std, count = (_first_number(group) for group in match.groups())
-            on_episode({**recorder.rows[-1], "reward_mean": mean, "reward_std": std, "reward_count": count})
+            on_episode({**recorder.last, "reward_mean": mean, "reward_std": std, "reward_count": count})
         else:
             log(text, **kwargs)
 

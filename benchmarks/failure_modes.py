@@ -24,11 +24,11 @@ Example:
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import sys
 from pathlib import Path
 
+from torchrl_novelty.metrics import read_metrics
 from torchrl_novelty.report import RunRecord, collect_runs, group_name, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,8 +39,7 @@ KINDS = ("solved", "silent", "rewarded")
 
 def tail_reward(metrics_csv: Path, last: int) -> dict[str, float] | None:
     """Mean intrinsic reward per step over the last ``last`` episodes, and the run's best return."""
-    with metrics_csv.open() as f:
-        rows = list(csv.DictReader(f))
+    rows = read_metrics(metrics_csv)
     if not rows or rows[0].get("intrinsic_score") in (None, ""):
         return None
     tail = rows[-last:]

@@ -15,17 +15,17 @@ Example:
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
+
+from torchrl_novelty.metrics import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def trace(metrics_csv: Path) -> dict:
     """One run's reward trace from its ``metrics.csv``."""
-    with metrics_csv.open() as f:
-        rows = list(csv.DictReader(f))
+    rows = read_metrics(metrics_csv)
     if not rows or rows[0].get("intrinsic_score") in (None, ""):
         raise ValueError(f"{metrics_csv}: no intrinsic_score column with values (an extrinsic-only run?)")
     scores = [float(r["intrinsic_score"]) for r in rows]

@@ -20,11 +20,11 @@ Example:
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import statistics
 from pathlib import Path
 
+from torchrl_novelty.metrics import read_metrics
 from torchrl_novelty.report import PAPER, RunRecord, collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +34,7 @@ BINS = ((1, 20), (20, 40), (40, 100), (100, 300), (300, 2001))
 
 def returns(metrics_csv: Path) -> list[float]:
     """The extrinsic return of every episode of a run, in order."""
-    return [float(row["score"]) for row in csv.DictReader(metrics_csv.open())]
+    return [float(row["score"]) for row in read_metrics(metrics_csv)]
 
 
 def _own_threshold(record: RunRecord) -> bool:

@@ -90,7 +90,7 @@ def test_runs_the_notebook_on_the_requested_env_and_writes_its_episodes(notebook
     printed = capsys.readouterr().out
     assert "an unrelated line" in printed
     assert "episode 2/3: score " in printed and "reward mean 1.5 std 0.001" in printed
-    assert "wandb" not in sys.modules or not hasattr(sys.modules["wandb"], "rows")
+    assert not isinstance(sys.modules.get("wandb"), authors_code.Recorder)
 
 
 def test_same_seed_same_episodes(notebook, tmp_path, monkeypatch):
