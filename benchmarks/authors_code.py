@@ -112,7 +112,6 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
     """Runs the notebook's ``run()`` for ``episodes`` episodes, calling ``on_episode`` after each."""
     os.environ.setdefault("TF_USE_LEGACY_KERAS", "1")
     import gymnasium
-    import numpy as np
 
     namespace: dict = {"__name__": "authors_notebook"}
     recorder = Recorder(episodes, namespace)
@@ -127,7 +126,6 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
             log(text, **kwargs)
 
     namespace["print"] = record_print
-    np.random.seed(seed)
     tf_seeded = False
     real_wandb = sys.modules.get("wandb")
     sys.modules["wandb"] = recorder
@@ -138,7 +136,8 @@ def run_notebook(notebook: Path, env_id: str, episodes: int, seed: int,
             linecache.cache[filename] = (len(cell), None, cell.splitlines(True), filename)
             exec(compile(cell, filename, "exec"), namespace)
             if "tf" in namespace and not tf_seeded:
-                namespace["tf"].random.set_seed(seed)
+                # Python's, NumPy's and TensorFlow's generators: Keras draws unseeded initialisers from Python's
+                namespace["tf"].keras.utils.set_random_seed(seed)
                 tf_seeded = True
         namespace["gymnasium"] = make_gymnasium(gymnasium, env_id, seed)
         namespace["run"]()
