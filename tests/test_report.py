@@ -125,6 +125,21 @@ def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
     assert "| MountainCar-v0 | intrinsic | update | experiment=paper | 2000 ep | 1/1 = 100%" in text
 
 
+def test_a_run_resumed_by_hand_keeps_its_group_though_its_overrides_name_only_resume(tmp_path):
+    for name, seed, threshold, overrides in [("a", 0, -100, "- env=acrobot\n- seed=0\n"),
+                                             ("b", 1, -100, "- resume=/somewhere/b\n"),
+                                             ("c", 2, -92, "- env=acrobot\n- env.threshold=-92\n")]:
+        path = _run_dir(tmp_path, name, env="Acrobot-v1", seed=seed, summary=_summary(True, 10, 100, -90.0))
+        (path / "config.yaml").write_text((path / "config.yaml").read_text().replace(
+            "  id: Acrobot-v1\n", f"  name: acrobot\n  id: Acrobot-v1\n  threshold: {threshold}\n"))
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(overrides)
+    text = write_report([tmp_path], None)
+    # b's threshold is compared with Acrobot's default (-100), not MountainCar's (-110)
+    assert "| Acrobot-v1 | intrinsic | update | – | 2000 ep | 2/2 = 100%" in text
+    assert "| Acrobot-v1 | intrinsic | update | env.threshold=-92 | 2000 ep | 1/1 = 100%" in text
+
+
 @pytest.mark.parametrize("solved, verdict", [(0, "short"), (7, "matched"), (10, "beaten")])
 def test_the_papers_rate_is_placed_against_our_interval(tmp_path, solved, verdict):
     for seed in range(10):  # CartPole, update: the paper's 60%

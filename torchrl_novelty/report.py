@@ -83,6 +83,16 @@ class RunRecord:
                 if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
 
     @property
+    def group_choices(self) -> dict[str, str]:
+        """The run's choice in each config group of the defaults list, read from its resolved config.
+
+        Its overrides may lack them (a run resumed by hand has ``resume=...`` only), and the
+        defaults its other keys are compared with depend on them.
+        """
+        resolved = {group: OmegaConf.select(self.config, key) for group, key in _GROUP_KEYS.items()}
+        return {**self.choices, **{group: str(value) for group, value in resolved.items() if value is not None}}
+
+    @property
     def name(self) -> str:
         """The run dir and its parent, e.g. ``cartpole-intrinsic-update/seed3``."""
         return f"{self.path.parent.name}/{self.path.name}"
@@ -125,6 +135,8 @@ def _choices(run_dir: Path) -> dict[str, str]:
 #: The app's config dir, for the defaults of keys that older runs' configs lack.
 _CONF = Path(__file__).resolve().parents[1] / "conf"
 _GROUPS = ("env", "reward", "novelty", "timing")  # in the defaults list of conf/config.yaml
+#: Where a resolved config names its choice in each of :data:`_GROUPS`.
+_GROUP_KEYS = {"env": "env.name", "reward": "reward.mode", "novelty": "novelty.name", "timing": "timing.name"}
 _ADDED_GROUPS = ("experiment",)  # chosen with +group=option
 
 
@@ -168,12 +180,12 @@ def _value(record: RunRecord, key: str) -> str:
     value = OmegaConf.select(record.config, key, default=ABSENT)
     if value is not ABSENT:
         return _as_text(value)
-    return record.choices[key] if key in record.choices else _today(record.choices, key)
+    return record.choices[key] if key in record.choices else _today(record.group_choices, key)
 
 
 def _label(record: RunRecord, keys: list[str]) -> str:
     """``key=value`` for each of ``keys`` whose value is not the default for the run's groups."""
-    choices = record.choices
+    choices = record.group_choices
     parts = []
     for key in keys:
         value = _value(record, key)
