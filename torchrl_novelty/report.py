@@ -134,8 +134,7 @@ def _choices(run_dir: Path) -> dict[str, str]:
 
 #: The app's config dir, for the defaults of keys that older runs' configs lack.
 _CONF = Path(__file__).resolve().parents[1] / "conf"
-_GROUPS = ("env", "reward", "novelty", "timing")  # in the defaults list of conf/config.yaml
-#: Where a resolved config names its choice in each of :data:`_GROUPS`.
+#: The config groups of the defaults list of conf/config.yaml, and where a resolved config names each one's choice.
 _GROUP_KEYS = {"env": "env.name", "reward": "reward.mode", "novelty": "novelty.name", "timing": "timing.name"}
 _ADDED_GROUPS = ("experiment",)  # chosen with +group=option
 
@@ -162,7 +161,7 @@ def _as_text(value: Any) -> str:
 
 def _today(choices: dict[str, str], key: str) -> str:
     """``key``'s value in today's config composed with these group choices."""
-    groups = tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUPS]
+    groups = tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUP_KEYS]
                           + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
     defaults = _default_config(groups)
     return _as_text(None if defaults is None else OmegaConf.select(defaults, key))
