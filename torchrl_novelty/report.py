@@ -84,10 +84,11 @@ class RunRecord:
 
     @property
     def group_choices(self) -> dict[str, str]:
-        """The run's choice in each config group of the defaults list, read from its resolved config.
+        """The run's overrides, with its choice in each group of the defaults list taken from its resolved config.
 
-        Its overrides may lack them (a run resumed by hand has ``resume=...`` only), and the
-        defaults its other keys are compared with depend on them.
+        Its overrides may lack those choices (a run resumed by hand has ``resume=...`` only), and
+        the defaults its other keys are compared with depend on them; a config without a group's
+        key (an older run's) keeps the override's choice.
         """
         resolved = {group: OmegaConf.select(self.config, key) for group, key in _GROUP_KEYS.items()}
         return {**self.choices, **{group: str(value) for group, value in resolved.items() if value is not None}}
