@@ -66,15 +66,29 @@ class RunRecord:
     """What the report needs of one run dir."""
 
     path: Path
-    env: str
-    reward: str
-    timing: str
-    seed: int
-    config: Any = field(default=None, repr=False)
+    #: the run's ``config.yaml``, with :data:`~torchrl_novelty.config.LEGACY_DEFAULTS` filled in
+    config: DictConfig = field(repr=False)
     #: the command-line overrides (``.hydra/overrides.yaml``) as ``{key: value}``, without ``+``/``~``
     choices: dict[str, str] = field(default_factory=dict)
     summary: dict[str, Any] | None = None
     evaluation: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def env(self) -> str:
+        """The gymnasium id, e.g. ``"CartPole-v1"``."""
+        return self.config.env.id
+
+    @property
+    def reward(self) -> str:
+        return self.config.reward.mode
+
+    @property
+    def timing(self) -> str:
+        return self.config.timing.name
+
+    @property
+    def seed(self) -> int:
+        return self.config.seed
 
     @property
     def overridden(self) -> set[str]:
@@ -110,11 +124,10 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
         for config_path in sorted(Path(root).rglob("config.yaml")):
             if config_path.parent.name == ".hydra":
                 continue
-            cfg = with_legacy_defaults(OmegaConf.load(config_path))
             summary_path = config_path.parent / "summary.json"
             records.append(RunRecord(
-                path=config_path.parent, env=cfg.env.id, reward=cfg.reward.mode,
-                timing=cfg.timing.name, seed=cfg.seed, config=cfg, choices=_choices(config_path.parent),
+                path=config_path.parent, config=with_legacy_defaults(OmegaConf.load(config_path)),
+                choices=_choices(config_path.parent),
                 summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
             ))
     return records
