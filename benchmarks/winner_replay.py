@@ -46,20 +46,24 @@ def main(argv: list[str] | None = None) -> int:
         f"--episodes {args.episodes}`. Each winner plays {args.episodes} episodes on fresh seeds (the run's "
         "seed + 1000003) greedily, and as many with Boltzmann sampling at the temperature of its winning "
         "episode. Share: of all replayed episodes of the cell, those above the threshold; mean: of the "
-        "winners' mean returns; above: winners whose mean return is above the threshold.", "",
+        "winners' mean returns; above: winners whose mean return is above the threshold. Winners \"k of n\": "
+        "the k whose `winner.pt` (not committed) or both cached replays this machine has.", "",
         "| cell | winners | median winning T | greedy: share of episodes above | greedy: mean | greedy: winners above "
         "| at winning T: share above | at winning T: mean | at winning T: winners above |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for cell in args.cells:
         winners = [run.path for run in collect_runs([cell]) if run.summary and run.summary["solved"]]
-        greedy = [cached_evaluation(run, args.episodes) for run in winners]
-        warm = [cached_evaluation(run, args.episodes, "winning") for run in winners]
-        if not winners or any(r is None or "success_rate" not in r for r in greedy + warm):  # nor on this machine
-            print(f"{cell}: skipped ({len(winners)} winners, not all replayed)", flush=True)
+        pairs = [(cached_evaluation(run, args.episodes), cached_evaluation(run, args.episodes, "winning"))
+                 for run in winners]
+        pairs = [pair for pair in pairs if all(r is not None and "success_rate" in r for r in pair)]
+        if not pairs:  # no winner.pt on this machine and no cached replay
+            print(f"{cell}: skipped ({len(winners)} winners, none replayable)", flush=True)
             continue
+        greedy, warm = (list(results) for results in zip(*pairs))
+        count = f"{len(pairs)}" if len(pairs) == len(winners) else f"{len(pairs)} of {len(winners)}"
         median_t = statistics.median(result["temperature"] for result in warm)
-        lines.append(f"| {cell.name} | {len(winners)} | {median_t:.2f} | {summarise(greedy)} | {summarise(warm)} |")
+        lines.append(f"| {cell.name} | {count} | {median_t:.2f} | {summarise(greedy)} | {summarise(warm)} |")
         print(lines[-1], flush=True)
     args.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")

@@ -46,7 +46,7 @@ def test_each_winner_is_replayed_once_both_ways_then_read_from_its_cache(winner_
     out = tmp_path / "replay.md"
     for _ in range(2):
         winner_replay.main([str(tmp_path / "cell"), "--episodes", "2", "--out", str(out)])
-    assert winner_replay.calls == [("seed0", None), ("seed1", None), ("seed0", "winning"), ("seed1", "winning")]
+    assert winner_replay.calls == [("seed0", None), ("seed0", "winning"), ("seed1", None), ("seed1", "winning")]
     cached = json.loads((tmp_path / "cell" / "seed0" / "eval_winning.json").read_text())
     assert cached["temperature"] == 0.5 and "returns" not in cached
     assert "| cell | 2 | 0.50 | 50% | -105.0 | 0/2 | 100% | -97.0 | 2/2 |" in out.read_text()
@@ -58,3 +58,12 @@ def test_a_cell_whose_winners_are_neither_cached_nor_here_is_left_out(winner_rep
     out = tmp_path / "replay.md"
     winner_replay.main([str(tmp_path / "cell"), "--out", str(out)])
     assert "| cell | 1 |" not in out.read_text() and winner_replay.calls == []
+
+
+def test_a_cell_with_some_winners_gone_reports_the_replayable_ones_of_all(winner_replay, tmp_path):
+    for seed in (0, 1):
+        _run(tmp_path / "cell" / f"seed{seed}", solved=True)
+    (tmp_path / "cell" / "seed1" / "winner.pt").unlink()
+    out = tmp_path / "replay.md"
+    winner_replay.main([str(tmp_path / "cell"), "--episodes", "2", "--out", str(out)])
+    assert "| cell | 1 of 2 | 0.50 | 50% | -105.0 | 0/1 | 100% | -97.0 | 1/1 |" in out.read_text()
