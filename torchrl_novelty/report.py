@@ -80,14 +80,17 @@ class RunRecord:
 
     @property
     def reward(self) -> str:
+        """The reward mode: ``extrinsic``, ``intrinsic``, ``sum`` or ``dual``."""
         return self.config.reward.mode
 
     @property
     def timing(self) -> str:
+        """When the intrinsic reward is computed: ``stored`` or ``update``."""
         return self.config.timing.name
 
     @property
     def seed(self) -> int:
+        """The run's seed."""
         return self.config.seed
 
     @property
