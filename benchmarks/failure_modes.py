@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 from torchrl_novelty.metrics import read_metrics
-from torchrl_novelty.report import RunRecord, collect_runs, group_name, group_runs
+from torchrl_novelty.runs import RunRecord, collect_runs, group_name, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "failure_modes.md"

@@ -20,7 +20,7 @@ import statistics
 from pathlib import Path
 
 from torchrl_novelty.evaluate import cached_evaluation
-from torchrl_novelty.report import collect_runs
+from torchrl_novelty.runs import collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"

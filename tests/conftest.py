@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import gymnasium as gym
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 # One thread: deterministic numbers, and no spinning threads fighting on a shared 2-core box.
 torch.set_num_threads(1)
@@ -50,6 +51,28 @@ def run_app(*args: str, cwd: Path, timeout: float = 120) -> subprocess.Completed
         [sys.executable, str(ROOT / "run.py"), *args],
         cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
     )
+
+
+def write_run(root: Path, name: str, config: dict | None = None, summary: dict | None = None,
+              overrides: list[str] | None = None) -> Path:
+    """A run dir as a run leaves it: ``config.yaml`` (``config`` merged over an intrinsic MountainCar
+    run, seed 0), and where given ``summary.json`` and Hydra's ``.hydra/overrides.yaml``."""
+    path = root / name
+    path.mkdir(parents=True)
+    base = {"seed": 0, "env": {"id": "MountainCar-v0"}, "reward": {"mode": "intrinsic"}, "timing": {"name": "update"}}
+    OmegaConf.save(OmegaConf.merge(base, config or {}), path / "config.yaml")
+    if summary is not None:
+        (path / "summary.json").write_text(json.dumps(summary))
+    if overrides is not None:
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
+    return path
+
+
+def run_summary(solved: bool, episodes: int, frames: int, score: float | None = None, stop: str | None = None) -> dict:
+    """A ``summary.json`` of a finished run (``stop`` overrides its stop reason)."""
+    return {"solved": solved, "stop_reason": stop or ("solved" if solved else "max_episodes"),
+            "episodes": episodes, "frames": frames, "winning_score": score, "wall_time": 10.0}
 
 
 class ChainEnv(gym.Env):

@@ -1,36 +1,31 @@
 """Aggregates run dirs into the paper's Table 3/4: ``python -m torchrl_novelty.report DIR [DIR ...]``.
 
-A run dir is any directory holding the ``config.yaml`` a run writes when it
-starts. Runs are grouped by env, reward, timing and any other command-line
-override whose value differs between runs (seeds pool; the ``budget`` does not
-split a group, it is a column: a run stopped by its frame cap counts as not
-solved). A group's row gives the success rate with a 95% Wilson interval,
-episodes and frames to solve (median and IQR), the winning score (mean ± std over solved runs, as the paper reports it),
-the wall time, and optionally a greedy evaluation of every winner; a second table gives the
-training speed per machine (``summary.json``'s ``machine``). Runs without
-a ``summary.json`` are listed as running or died; the report works on partial sweeps.
-``--curves DIR`` also draws each env's learning curves (needs the ``[plots]`` extra).
+Runs are read and grouped by :mod:`torchrl_novelty.runs` (env, reward, timing and any
+other command-line override whose value differs between runs; a run stopped by its frame
+cap counts as not solved, and the budget is a column). A group's row gives the success
+rate with a 95% Wilson interval, episodes and frames to solve (median and IQR), the
+winning score (mean ± std over solved runs, as the paper reports it), the wall time, and
+optionally a greedy evaluation of every winner; a second table gives the training speed
+per machine (``summary.json``'s ``machine``). Runs without a ``summary.json`` are listed
+as running or died; the report works on partial sweeps. ``--curves DIR`` also draws each
+env's learning curves (needs the ``[plots]`` extra).
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import json
 import math
 import os
 import statistics
 import sys
 from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
-from torchrl_novelty.config import ABSENT, with_legacy_defaults
+from torchrl_novelty.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
 
-__all__ = ["PAPER", "RunRecord", "collect_runs", "wilson_interval", "write_report", "main"]
+__all__ = ["PAPER", "wilson_interval", "write_report", "main"]
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
@@ -59,190 +54,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     centre = (p + z * z / (2 * n)) / denominator
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
     return max(0.0, centre - half), min(1.0, centre + half)
-
-
-@dataclass
-class RunRecord:
-    """What the report needs of one run dir."""
-
-    path: Path
-    #: the run's ``config.yaml``, with :data:`~torchrl_novelty.config.LEGACY_DEFAULTS` filled in
-    config: DictConfig = field(repr=False)
-    #: the command-line overrides (``.hydra/overrides.yaml``) as ``{key: value}``, without ``+``/``~``
-    choices: dict[str, str] = field(default_factory=dict)
-    summary: dict[str, Any] | None = None
-    evaluation: dict[str, Any] | None = field(default=None, repr=False)
-
-    @property
-    def env(self) -> str:
-        """The gymnasium id, e.g. ``"CartPole-v1"``."""
-        return self.config.env.id
-
-    @property
-    def reward(self) -> str:
-        """The reward mode: ``extrinsic``, ``intrinsic``, ``sum`` or ``dual``."""
-        return self.config.reward.mode
-
-    @property
-    def timing(self) -> str:
-        """When the intrinsic reward is computed: ``stored`` or ``update``."""
-        return self.config.timing.name
-
-    @property
-    def seed(self) -> int:
-        """The run's seed."""
-        return self.config.seed
-
-    @property
-    def overridden(self) -> set[str]:
-        """The keys the run overrode on the command line, minus non-grouping ones."""
-        return {key for key in self.choices
-                if key not in _NOT_GROUPING and not key.startswith(_NOT_GROUPING_PREFIXES)}
-
-    @property
-    def group_choices(self) -> dict[str, str]:
-        """The run's overrides, with its choice in each group of the defaults list taken from its resolved config.
-
-        Its overrides may lack those choices (a run resumed by hand has ``resume=...`` only), and
-        the defaults its other keys are compared with depend on them; a config without a group's
-        key (an older run's) keeps the override's choice.
-        """
-        resolved = {group: OmegaConf.select(self.config, key) for group, key in _GROUP_KEYS.items()}
-        return {**self.choices, **{group: str(value) for group, value in resolved.items() if value is not None}}
-
-    @property
-    def name(self) -> str:
-        """The run dir and its parent, e.g. ``cartpole-intrinsic-update/seed3``."""
-        return f"{self.path.parent.name}/{self.path.name}"
-
-    @property
-    def finished(self) -> bool:
-        return self.summary is not None and self.summary["stop_reason"] in ("solved", "max_episodes", "max_frames")
-
-
-def collect_runs(roots: list[Path]) -> list[RunRecord]:
-    """Every run dir under ``roots`` (found by its ``config.yaml``)."""
-    records = []
-    for root in roots:
-        for config_path in sorted(Path(root).rglob("config.yaml")):
-            if config_path.parent.name == ".hydra":
-                continue
-            summary_path = config_path.parent / "summary.json"
-            records.append(RunRecord(
-                path=config_path.parent, config=with_legacy_defaults(OmegaConf.load(config_path)),
-                choices=_choices(config_path.parent),
-                summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
-            ))
-    return records
-
-
-#: Overrides that never split a group: the grouping columns themselves, what does not change results,
-#: and the budget, which is reported in its own column.
-_NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads", "device")
-_NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
-
-
-def _choices(run_dir: Path) -> dict[str, str]:
-    """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
-    path = run_dir / ".hydra" / "overrides.yaml"
-    items = [item for item in OmegaConf.load(path) if "=" in item] if path.is_file() else []
-    return {key.lstrip("+~"): value for key, value in (item.split("=", 1) for item in items)}
-
-
-#: The app's config dir, for the defaults of keys that older runs' configs lack.
-_CONF = Path(__file__).resolve().parents[1] / "conf"
-#: The config groups of the defaults list of conf/config.yaml, and where a resolved config names each one's choice.
-_GROUP_KEYS = {"env": "env.name", "reward": "reward.mode", "novelty": "novelty.name", "timing": "timing.name"}
-_ADDED_GROUPS = ("experiment",)  # chosen with +group=option
-
-
-@functools.lru_cache(maxsize=None)
-def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
-    """Today's config for these group choices, or ``None`` where the app's ``conf/`` is not at hand."""
-    if not (_CONF / "config.yaml").is_file():
-        return None
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    try:
-        with initialize_config_dir(config_dir=str(_CONF), version_base=None):
-            return compose(config_name="config", overrides=list(group_choices))
-    except (HydraException, OmegaConfBaseException):  # a choice that no longer exists: no default
-        return None
-
-
-def _as_text(value: Any) -> str:
-    return str(value.get("name", value) if isinstance(value, DictConfig) else value)
-
-
-def _today(choices: dict[str, str], key: str) -> str:
-    """``key``'s value in today's config composed with these group choices."""
-    groups = tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUP_KEYS]
-                          + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
-    defaults = _default_config(groups)
-    return _as_text(None if defaults is None else OmegaConf.select(defaults, key))
-
-
-def _value(record: RunRecord, key: str) -> str:
-    """``key``'s value in the run's resolved config (a config group reads as its ``name``).
-
-    A key the resolved config lacks is either a group merged into the root (its
-    choice, e.g. ``+experiment=paper``, reads from the run's overrides) or a key
-    added after the run. Those of :data:`~torchrl_novelty.config.LEGACY_DEFAULTS`
-    were filled in when the run was read; any other reads as today's default, so
-    that adding a config key does not split old runs from new ones.
-    """
-    value = OmegaConf.select(record.config, key, default=ABSENT)
-    if value is not ABSENT:
-        return _as_text(value)
-    return record.choices[key] if key in record.choices else _today(record.group_choices, key)
-
-
-def _label(record: RunRecord, keys: list[str]) -> str:
-    """``key=value`` for each of ``keys`` whose value is not the default for the run's groups."""
-    choices = record.group_choices
-    parts = []
-    for key in keys:
-        value = _value(record, key)
-        # the default of a group itself is its choice in the base config, not the run's
-        default = _today({k: v for k, v in choices.items() if k != key}, key)
-        if value != default:
-            parts.append(f"{key}={value}")
-    return ", ".join(parts)
-
-
-def _differing(records: list[RunRecord]) -> list[str]:
-    """Overridden keys whose resolved value is not the same in every run."""
-    keys = sorted(set().union(*(record.overridden for record in records))) if records else []
-    return [key for key in keys if len({_value(record, key) for record in records}) > 1]
-
-
-#: A group of runs: env id, reward mode, timing, and the overrides that set its runs apart ("" when none).
-GroupKey = tuple[str, str, str, str]
-
-
-def group_runs(records: list[RunRecord]) -> dict[GroupKey, list[RunRecord]]:
-    """The runs by env, reward, timing and the overridden keys whose values differ between runs.
-
-    Each group's fourth field is ``key=value, ...`` for those keys where the run's value is
-    not the default of its config groups, so runs of one setting form one group whichever
-    dirs they sit in (one Hydra multirun dir can hold several groups).
-
-    Example:
-        >>> group_runs([])
-        {}
-    """
-    differing = _differing(records)
-    groups: dict[GroupKey, list[RunRecord]] = defaultdict(list)
-    for record in records:
-        groups[(record.env, record.reward, record.timing, _label(record, differing))].append(record)
-    return dict(groups)
-
-
-def group_name(key: tuple[str, ...]) -> str:
-    """A group's key as one line, e.g. ``MountainCar-v0 intrinsic update novelty.stats_window=25600``."""
-    return " ".join(filter(None, key))
 
 
 def _median_iqr(values: list[float]) -> str:

@@ -1,0 +1,76 @@
+from conftest import run_summary, write_run
+from torchrl_novelty.runs import collect_runs, group_name, group_runs
+
+SOLVED = run_summary(True, 10, 100, -100.0)
+
+
+def _groups(root):
+    """The groups of the runs under ``root`` as ``{label: [run dir names]}``."""
+    return {key[3]: sorted(record.path.name for record in runs)
+            for key, runs in group_runs(collect_runs([root])).items()}
+
+
+def test_collect_runs_reads_every_run_dir_and_skips_hydras_own(tmp_path):
+    write_run(tmp_path, "a", summary=SOLVED, overrides=["seed=0"])
+    write_run(tmp_path / "sweep", "b", {"seed": 1})
+    (tmp_path / "a" / ".hydra" / "config.yaml").write_text("seed: 0\n")
+    records = collect_runs([tmp_path])
+    assert [(record.name.split("/")[-1], record.finished) for record in records] == [("a", True), ("b", False)]
+    assert records[1].name == "sweep/b"
+    assert records[0].choices == {"seed": "0"} and records[1].summary is None
+
+
+def test_runs_split_by_the_overrides_that_differ(tmp_path):
+    for name, lr, seed in [("a", 1e-3, 0), ("b", 1e-3, 1), ("c", 3e-4, 0)]:
+        write_run(tmp_path, name, {"seed": seed, "agent": {"lr": lr}}, SOLVED,
+                  overrides=["env=mountaincar", f"agent.lr={lr}", f"seed={seed}", "logger.progress=false"])
+    assert _groups(tmp_path) == {"agent.lr=0.001": ["a", "b"], "": ["c"]}  # 3e-4: the default
+
+
+def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(tmp_path):
+    for name, overrides in [("a", ["agent.lr=3e-4"]), ("b", ["seed=1"])]:
+        write_run(tmp_path, name, {"agent": {"lr": 3e-4}}, SOLVED, overrides)
+    assert _groups(tmp_path) == {"": ["a", "b"]}
+
+
+def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
+    for name, precision in [("old", None), ("new", "fp32"), ("bf16", "bf16")]:
+        write_run(tmp_path, name, None if precision is None else {"perf": {"precision": precision}}, SOLVED,
+                  ["env=mountaincar"] + ([f"perf.precision={precision}"] if precision else []))
+    assert _groups(tmp_path) == {"": ["new", "old"], "perf.precision=bf16": ["bf16"]}  # fp32: the default
+
+
+def test_a_group_merged_into_the_root_splits_by_its_choice(tmp_path):
+    write_run(tmp_path, "a", summary=SOLVED, overrides=["seed=0"])
+    write_run(tmp_path, "b", summary=SOLVED, overrides=["+experiment=paper", "seed=0"])
+    assert _groups(tmp_path) == {"": ["a"], "experiment=paper": ["b"]}
+
+
+def test_a_run_resumed_by_hand_keeps_its_group_though_its_overrides_name_only_resume(tmp_path):
+    for name, seed, threshold, overrides in [("a", 0, -100, ["env=acrobot", "seed=0"]),
+                                             ("b", 1, -100, ["resume=/somewhere/b"]),
+                                             ("c", 2, -92, ["env=acrobot", "env.threshold=-92"])]:
+        write_run(tmp_path, name, {"seed": seed, "env": {"name": "acrobot", "id": "Acrobot-v1", "threshold": threshold}},
+                  SOLVED, overrides)
+    # b's threshold is compared with Acrobot's default (-100), not MountainCar's (-110)
+    assert _groups(tmp_path) == {"": ["a", "b"], "env.threshold=-92": ["c"]}
+
+
+def test_labels_show_only_what_differs_from_the_defaults_of_the_runs_groups(tmp_path):
+    for name, detector, window in [("ae", "autoencoder", None), ("rnd", "rnd", 25600), ("rnd_all", "rnd", None)]:
+        write_run(tmp_path, name, {"novelty": {"name": detector, "stats_window": window}}, SOLVED,
+                  [f"novelty={detector}"] + (["novelty.stats_window=null"] if name == "rnd_all" else []))
+    # rnd forgets by default (stats_window=25600), the autoencoder does not
+    assert _groups(tmp_path) == {"": ["ae"], "novelty=rnd": ["rnd"], "novelty=rnd, novelty.stats_window=None": ["rnd_all"]}
+
+
+def test_groups_split_by_env_reward_and_timing_and_name_themselves_in_one_line(tmp_path):
+    write_run(tmp_path, "a", summary=SOLVED)
+    write_run(tmp_path, "b", {"timing": {"name": "stored"}}, SOLVED)
+    write_run(tmp_path, "c", {"env": {"id": "Acrobot-v1"}, "reward": {"mode": "sum"}})
+    keys = sorted(group_runs(collect_runs([tmp_path])))
+    assert keys == [("Acrobot-v1", "sum", "update", ""), ("MountainCar-v0", "intrinsic", "stored", ""),
+                    ("MountainCar-v0", "intrinsic", "update", "")]
+    assert group_name(("MountainCar-v0", "intrinsic", "update", "agent.lr=0.001")) == \
+        "MountainCar-v0 intrinsic update agent.lr=0.001"
+    assert group_name(keys[0]) == "Acrobot-v1 sum update"
