@@ -5,6 +5,7 @@ Examples:
     python run.py env=acrobot reward=dual reward.beta=0.5
     python run.py -m seed=0,1,2 env=cartpole,acrobot
     python run.py resume=outputs/<date>/<run>      # continue an interrupted run
+    python run.py resume=outputs/<date>/<run> budget.max_frames=400000   # ... or one its budget stopped
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig
 
 from torchrl_novelty.checkpoint import CheckpointError
@@ -23,12 +25,19 @@ from torchrl_novelty.train import NonFiniteError, train
 log = logging.getLogger("run")
 
 
+def budget_overrides(cfg: DictConfig) -> dict:
+    """The ``budget.*`` keys given on the command line: they apply to a resumed run too."""
+    keys = [override.key_or_group for override in
+            OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)]
+    return {key: cfg.budget[key] for key in (k.removeprefix("budget.") for k in keys if k.startswith("budget."))}
+
+
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers."""
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     try:
-        summary = train(cfg, HydraConfig.get().runtime.output_dir)
+        summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg))
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(1)

@@ -3,14 +3,17 @@
 Each run is ``python run.py env=E reward=R timing=T seed=S`` in its own dir
 ``benchmarks/results/runs/<env>-<reward>-<timing>[-<novelty>][-<tag>]/seed<S>`` (the
 detector when not the autoencoder; ``--tag`` names runs with extra overrides). Runs that finished are
-skipped and interrupted ones resumed, so the results accumulate across sessions;
-``--jobs`` runs go in parallel (one torch thread each). At the end (and with
-``--report-only``) the report is rebuilt from every run dir found.
+skipped and interrupted ones resumed, so the results accumulate across sessions. ``budget.*``
+overrides apply to resumed runs too, and a run its budget stopped continues when they leave it
+more (``budget.max_frames=400000`` carries on the runs a 150k-frame cap stopped, as if they had
+been started with 400k). ``--jobs`` runs go in parallel (one torch thread each). At the end (and
+with ``--report-only``) the report is rebuilt from every run dir found.
 
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
     python benchmarks/reproduce.py --novelty rnd counts --timing update --seeds 0-4   # detectors compared
     python benchmarks/reproduce.py --env acrobot --novelty rnd --tag window --seeds 0-2 novelty.stats_window=25600
+    python benchmarks/reproduce.py --env mountaincar --timing stored --seeds 0-19 budget.max_frames=400000
     python benchmarks/reproduce.py --report-only
 """
 
@@ -41,24 +44,34 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
-def _status(run_dir: Path) -> str:
-    summary = run_dir / "summary.json"
-    if summary.is_file() and json.loads(summary.read_text())["stop_reason"] != "interrupted":
-        return "done"
-    if (run_dir / "last.pt").is_file() and (run_dir / "buffer").is_dir():
-        return "resumable"
-    return "new"
+def _status(run_dir: Path, budget: list[str]) -> str:
+    """``new``, ``resumable`` (interrupted, or stopped by a budget that ``budget`` raises) or ``done``."""
+    resumable = (run_dir / "last.pt").is_file() and (run_dir / "buffer").is_dir()
+    summary_path = run_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
+    if summary is not None and summary["stop_reason"] != "interrupted":
+        if not (resumable and budget and summary["stop_reason"] in ("max_episodes", "max_frames")):
+            return "done"
+        from omegaconf import OmegaConf
+
+        from torchrl_novelty.train import budget_left
+
+        limits = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml").budget,
+                                 OmegaConf.from_dotlist(budget).budget)
+        return "resumable" if budget_left(limits, summary["episodes"], summary["frames"]) else "done"
+    return "resumable" if resumable else "new"
 
 
 def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str], tag: str | None) -> str:
     parts = [env, reward, timing, None if novelty == "autoencoder" else novelty, tag]
     cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
-    status = _status(run_dir)
+    budget = [item for item in extra if item.startswith("budget.")]
+    status = _status(run_dir, budget)
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
-        args = [f"resume={run_dir}", "hydra.output_subdir=null"]
+        args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:
         args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"novelty={novelty}", f"seed={seed}",
                 "logger.progress=false", "logger.backend=none", *extra]

@@ -60,3 +60,40 @@ def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
     with pytest.raises(SystemExit):
         reproduce.main(["--env", "acrobot", "--seeds", "0", "agent.lr=1e-3"])
     assert "give them a --tag" in capsys.readouterr().err
+
+
+def _stopped_by_its_cap(tmp_path, buffer=True):
+    run_dir = tmp_path / "runs" / "mountaincar-intrinsic-stored" / "seed2"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.yaml").write_text("budget:\n  max_episodes: 2000\n  max_frames: 150000\n")
+    (run_dir / "summary.json").write_text(json.dumps({"stop_reason": "max_frames", "episodes": 750, "frames": 150000}))
+    (run_dir / "last.pt").write_bytes(b"")
+    if buffer:
+        (run_dir / "buffer").mkdir()
+    return run_dir
+
+
+@pytest.mark.parametrize("budget, continues", [(["budget.max_frames=400000"], True), (["budget.max_frames=null"], True),
+                                               (["budget.max_frames=150000"], False), ([], False),
+                                               (["budget.max_episodes=750"], False)])
+def test_a_run_its_cap_stopped_continues_only_under_a_larger_budget(reproduce, tmp_path, budget, continues):
+    run_dir = _stopped_by_its_cap(tmp_path)
+    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
+    if continues:
+        assert reproduce.commands[-1][2:2 + 2 + len(budget)] == [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
+    else:
+        assert message.endswith("already done") and reproduce.commands == []
+
+
+def test_a_run_its_cap_stopped_without_a_buffer_is_done(reproduce, tmp_path):
+    _stopped_by_its_cap(tmp_path, buffer=False)
+    assert reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, ["budget.max_frames=400000"],
+                          None).endswith("already done")
+
+
+def test_an_interrupted_run_resumes_under_the_budget_given(reproduce, tmp_path):
+    run_dir = tmp_path / "runs" / "mountaincar-intrinsic-stored" / "seed1"
+    (run_dir / "buffer").mkdir(parents=True)
+    (run_dir / "last.pt").write_bytes(b"")
+    reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 1, ["budget.max_frames=150000"], None)
+    assert reproduce.commands[-1][2:5] == [f"resume={run_dir}", "hydra.output_subdir=null", "budget.max_frames=150000"]

@@ -56,6 +56,19 @@ def test_sigterm_checkpoints_and_resume_matches_an_uninterrupted_run(tmp_path):
     assert (run_dir / "metrics.csv").read_text() == (tmp_path / "whole" / "metrics.csv").read_text()
 
 
+def test_a_run_its_budget_stopped_continues_under_a_larger_one_as_if_started_with_it(tmp_path):
+    assert run_app(*FAST, "budget.max_episodes=8", f"hydra.run.dir={tmp_path / 'whole'}", cwd=tmp_path).returncode == 0
+    run_dir = tmp_path / "short"
+    assert run_app(*FAST, "budget.max_episodes=4", f"hydra.run.dir={run_dir}", cwd=tmp_path).returncode == 0
+    assert (run_dir / "buffer").is_dir()  # kept: the budget, not a win, stopped it
+    result = run_app(f"resume={run_dir}", "budget.max_episodes=8", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["episodes"] == 8 and summary["stop_reason"] == "max_episodes"
+    assert (run_dir / "metrics.csv").read_text() == (tmp_path / "whole" / "metrics.csv").read_text()
+    assert "max_episodes: 8" in (run_dir / "config.yaml").read_text()
+
+
 def test_evaluate_command_prints_mean_and_std(tmp_path):
     run_dir = tmp_path / "run"
     assert run_app("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, f"hydra.run.dir={run_dir}",

@@ -5,6 +5,7 @@ import torch
 
 from conftest import TINY, make_config
 from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.config import ConfigError
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.evaluate import evaluate
 from torchrl_novelty.metrics import METRICS, cpu_model, read_metrics
@@ -27,7 +28,7 @@ def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
     assert list((tmp_path / "logs").rglob("*.csv"))  # the TorchRL CSV logger
     last = load_checkpoint(tmp_path / "last.pt")
     assert last["kind"] == "training" and last["progress"]["episode"] == 3
-    assert not (tmp_path / "buffer").exists()  # a finished run keeps no replay buffer
+    assert (tmp_path / "buffer").is_dir()  # stopped by its budget: it can continue under a larger one
 
 
 def test_training_starts_once_the_buffer_holds_a_batch(tiny_cfg, tmp_path):
@@ -214,6 +215,7 @@ def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
     assert first["episodes"] == 2
     again = train(tiny_cfg("budget.max_episodes=2", "resume=auto"), tmp_path)
     assert again == first  # already finished: nothing redone
+    assert train(tiny_cfg("resume=auto"), tmp_path, budget={"max_episodes": 2}) == first  # nor at the same budget
 
 
 def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatch):
@@ -233,6 +235,26 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     monkeypatch.undo()
     summary = train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
+
+
+def test_a_solved_run_keeps_no_replay_buffer(tmp_path):
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=5", *TINY)
+    summary = train(cfg, tmp_path)
+    assert summary["solved"] and (tmp_path / "winner.pt").is_file() and not (tmp_path / "buffer").exists()
+    again = train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=5", *TINY, f"resume={tmp_path}"),
+                  tmp_path, budget={"max_episodes": 3000})
+    assert again == summary  # a won run does not continue, whatever the budget
+
+
+def test_a_run_its_frame_cap_stopped_mid_episode_is_not_continued(tiny_cfg, tmp_path):
+    summary = train(tiny_cfg("budget.max_frames=50"), tmp_path)
+    ended = int(read_metrics(tmp_path / "metrics.csv")[-1]["frames"])
+    assert summary["stop_reason"] == "max_frames" and ended < 50  # the cap fell inside an episode
+    with pytest.raises(ConfigError, match=f"stopped at frame 50, {50 - ended} frames into episode "
+                                          f"{summary['episodes'] + 1}; only a run stopped at an episode's end"):
+        train(tiny_cfg(f"resume={tmp_path}"), tmp_path, budget={"max_frames": 100})
+    with pytest.raises(ConfigError, match="unknown budget key 'max_steps'; valid: max_episodes, max_frames"):
+        train(tiny_cfg(f"resume={tmp_path}"), tmp_path, budget={"max_steps": 100})
 
 
 def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(tiny_cfg, tmp_path):

@@ -16,6 +16,7 @@ import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -31,7 +32,7 @@ from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
 
-__all__ = ["NonFiniteError", "Progress", "train"]
+__all__ = ["NonFiniteError", "Progress", "budget_left", "train"]
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +50,13 @@ class Progress:
     updates: int = 0
     wall_time: float = 0.0
     stop_reason: str | None = None
+    #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
+    episode_end_frame: int = 0
+
+
+#: Stop reasons of a finished run; the budget ones can continue under a larger budget.
+_BUDGET_STOPS = ("max_episodes", "max_frames")
+_FINISHED = ("solved", *_BUDGET_STOPS)
 
 
 def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:
@@ -175,24 +183,60 @@ def _seed(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _resumed_config(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, Path, dict]:
+def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfig, dict]:
     checkpoint = load_checkpoint(run_dir / "last.pt")
     if checkpoint.get("kind") != "training":
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
     saved = with_legacy_defaults(OmegaConf.create(checkpoint["config"]))
     saved.resume = None
-    return saved, run_dir, checkpoint
+    for key, value in budget.items():
+        if key not in saved.budget:
+            raise ConfigError(f"resume: unknown budget key {key!r}; valid: {', '.join(saved.budget)}")
+        saved.budget[key] = value
+    return saved, checkpoint
 
 
-def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
+def budget_left(budget: Mapping[str, Any], episodes: int, frames: int) -> bool:
+    """Whether a run at ``episodes`` and ``frames`` is within ``budget`` (``max_episodes``, ``max_frames``).
+
+    Example:
+        >>> budget_left({"max_episodes": 2000, "max_frames": 150000}, 750, 150000)
+        False
+        >>> budget_left({"max_episodes": 2000, "max_frames": None}, 750, 150000)
+        True
+    """
+    return episodes < budget["max_episodes"] and frames < (budget["max_frames"] or float("inf"))
+
+
+def _check_continuable(run_dir: Path, progress: Progress) -> None:
+    """A run stopped by its budget continues only from an episode's end, with its replay buffer."""
+    if progress.frames != progress.episode_end_frame:
+        raise ConfigError(
+            f"resume: {run_dir} stopped at frame {progress.frames}, "
+            f"{progress.frames - progress.episode_end_frame} frames into episode {progress.episode + 1}; "
+            "only a run stopped at an episode's end continues under a larger budget"
+        )
+    if not (run_dir / "buffer").is_dir():
+        raise ConfigError(f"resume: {run_dir} kept no replay buffer (written by an older version?); "
+                          "it cannot continue under a larger budget")
+
+
+def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
 
     ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
-    ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer/``, logger
-    files under ``logs/`` and a one-line ``summary.json``. With
+    ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer/`` (unless
+    solved), logger files under ``logs/`` and a one-line ``summary.json``. With
     ``cfg.resume=<run dir>`` the run continues there from its ``last.pt``, with the
     config it was started with; ``cfg.resume=auto`` does so from ``run_dir`` itself
     when it holds a ``last.pt`` (a requeued or re-launched job) and starts afresh otherwise.
+
+    Args:
+        cfg: the app's config (see ``conf/``).
+        run_dir: where the run writes; ignored when resuming a run dir.
+        budget: on resume, ``budget`` keys that replace the run's own (``run.py`` passes those
+            given on its command line). A run stopped by its budget at an episode's end then
+            continues to the new one, as if it had been started with it.
 
     Returns:
         the summary (also written to ``summary.json``).
@@ -206,16 +250,22 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     if resume == "auto":
         resume = run_dir if (Path(run_dir) / "last.pt").is_file() else None
     if resume:
-        cfg, run_dir, checkpoint = _resumed_config(cfg, Path(resume))
-        log.info("resuming %s with the config it was started with (other overrides are ignored)", run_dir)
+        run_dir = Path(resume)
+        cfg, checkpoint = _resumed_config(run_dir, budget or {})
+        log.info("resuming %s with the config it was started with (overrides other than budget.* are ignored)",
+                 run_dir)
     validate(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
-    if progress.stop_reason in ("solved", "max_episodes", "max_frames"):
-        log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
-        return json.loads((run_dir / "summary.json").read_text())
+    if progress.stop_reason in _FINISHED:
+        if progress.stop_reason == "solved" or not budget_left(cfg.budget, progress.episode, progress.frames):
+            log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
+            return json.loads((run_dir / "summary.json").read_text())
+        _check_continuable(run_dir, progress)
+        log.info("continuing %s past its %s stop (episode %d, frame %d)", run_dir, progress.stop_reason,
+                 progress.episode, progress.frames)
     progress.stop_reason = None
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
 
@@ -285,6 +335,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                 # Log each finished episode and apply the stop rule.
                 for row in _finished_episodes(parts, batch, frames_before):
                     progress.episode += 1
+                    progress.episode_end_frame = row["frames"]
                     elapsed = wall_before + time.perf_counter() - start
                     row.update(
                         episode=progress.episode, temperature=parts.exploration.temperature.item(),
@@ -332,9 +383,8 @@ def train(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         collector.shutdown()
         metrics.close()
 
-    interrupted = progress.stop_reason == "interrupted"
-    save_last(with_buffer=interrupted)  # a finished run needs no replay buffer
-    if interrupted:
+    save_last(with_buffer=progress.stop_reason != "solved")  # a run stopped by its budget can continue
+    if progress.stop_reason == "interrupted":
         log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
     return _write_summary(run_dir, cfg, parts, progress, winning_score)
 
