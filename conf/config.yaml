@@ -10,7 +10,7 @@ defaults:
 seed: 0
 device: cpu
 threads: 1            # torch threads per run; 1 lets two runs share two cores
-resume: null          # a run dir to continue from its last.pt; auto: this run's own dir if it has one
+resume: null          # a run dir to continue from its last.pt (with its own config; budget.* given here apply); auto: this run's own dir if it has one
 
 budget:
   max_episodes: 2000  # the paper's "Epochs"

@@ -1,10 +1,8 @@
 """benchmarks/failure_modes.py: unsolved runs are told apart by whether their novelty reward went silent."""
 
-import json
-
 import pytest
 
-from conftest import ROOT, load_script
+from conftest import ROOT, load_script, run_summary, write_run
 
 
 @pytest.fixture(scope="module")
@@ -17,19 +15,12 @@ CELL = "MountainCar-v0 intrinsic update"
 
 def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intrinsic-update", window=None):
     """A run dir whose episodes (200 steps each) earned the given intrinsic scores."""
-    path = root / cell / f"seed{seed}"
-    (path / ".hydra").mkdir(parents=True)
     overrides = [f"seed={seed}"] + ([] if window is None else [f"novelty.stats_window={window}"])
-    (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
-    (path / "config.yaml").write_text(
-        f"seed: {seed}\nenv:\n  id: MountainCar-v0\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n"
-        f"novelty:\n  stats_window: {'null' if window is None else window}\n")
+    summary = run_summary(solved, len(intrinsic), 200 * len(intrinsic), -100.0 if solved else None, stop)
+    path = write_run(root / cell, f"seed{seed}", {"seed": seed, "novelty": {"stats_window": window}}, summary, overrides)
     rows = "".join(f"{i + 1},200,{-200.0 if i < len(intrinsic) - 1 or not solved else -100.0},{s}\n"
                    for i, s in enumerate(intrinsic))
     (path / "metrics.csv").write_text("episode,length,score,intrinsic_score\n" + rows)
-    (path / "summary.json").write_text(json.dumps({
-        "solved": solved, "stop_reason": stop or ("solved" if solved else "max_episodes"), "episodes": len(intrinsic),
-        "frames": 200 * len(intrinsic), "winning_score": -100.0 if solved else None, "wall_time": 1.0}))
     return path
 
 

@@ -1,10 +1,8 @@
 """benchmarks/winning_scores.py: the crossing of a solved run, and the table by episodes to solve."""
 
-import json
-
 import pytest
 
-from conftest import ROOT, load_script
+from conftest import ROOT, load_script, run_summary, write_run
 
 
 @pytest.fixture(scope="module")
@@ -36,16 +34,11 @@ def test_a_constant_winning_score_has_no_correlation(winning_scores):
 
 
 def _acrobot_run(root, seed, scores, threshold):
-    path = root / f"seed{seed}"
-    path.mkdir()
-    (path / "config.yaml").write_text(
-        f"seed: {seed}\nenv:\n  id: Acrobot-v1\nreward:\n  mode: intrinsic\ntiming:\n  name: update\n")
-    (path / "metrics.csv").write_text("episode,score\n" + "".join(f"{i + 1},{s}\n" for i, s in enumerate(scores)))
     solved = scores[-1] > threshold
-    (path / "summary.json").write_text(json.dumps({
-        "solved": solved, "stop_reason": "solved" if solved else "max_frames", "episodes": len(scores),
-        "frames": 100 * len(scores), "winning_score": scores[-1] if solved else None, "threshold": threshold,
-        "wall_time": 1.0}))
+    summary = run_summary(solved, len(scores), 100 * len(scores), scores[-1] if solved else None,
+                          None if solved else "max_frames")
+    path = write_run(root, f"seed{seed}", {"seed": seed, "env": {"id": "Acrobot-v1"}}, {**summary, "threshold": threshold})
+    (path / "metrics.csv").write_text("episode,score\n" + "".join(f"{i + 1},{s}\n" for i, s in enumerate(scores)))
 
 
 def test_runs_stopped_at_another_threshold_are_scored_at_both(winning_scores, tmp_path):
