@@ -182,6 +182,20 @@ def _chain_config(**overrides):
     return make_config(*(f"{key}={value}" for key, value in settings.items()))
 
 
+def test_a_run_its_frame_cap_stopped_at_an_episode_end_continues_as_if_started_with_a_larger_cap(tmp_path):
+    # uniform actions rarely reach the chain's end: every episode runs its 50 steps, and nothing is solved
+    chain = {"env.threshold": 2.0, "exploration.init_temperature": 1e6, "exploration.min_temperature": 1e6,
+             "budget.max_episodes": 2000}
+    whole = train(_chain_config(**chain, **{"budget.max_frames": 200}), tmp_path / "whole")
+    capped = train(_chain_config(**chain, **{"budget.max_frames": 100}), tmp_path / "capped")
+    assert capped["stop_reason"] == "max_frames" and capped["episodes"] == 2
+    summary = train(_chain_config(**chain, resume=tmp_path / "capped"), tmp_path / "ignored", budget={"max_frames": 200})
+    assert (summary["episodes"], summary["frames"], summary["stop_reason"]) == (4, 200, "max_frames") == \
+        (whole["episodes"], whole["frames"], whole["stop_reason"])
+    assert (tmp_path / "capped" / "metrics.csv").read_text() == (tmp_path / "whole" / "metrics.csv").read_text()
+    assert not (tmp_path / "ignored").exists()
+
+
 def test_intrinsic_dqn_reaches_states_a_random_policy_does_not(tmp_path):
     """On a 30-state sparse chain, novelty alone drives the agent to the far end; chance does not."""
     # An untrained policy: uniform actions (huge temperature), and no update ever (batch > budget).
