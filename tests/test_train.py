@@ -221,7 +221,7 @@ def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_p
     last["state"]["dqn_loss"] = {"foreign.weight": torch.zeros(1)}
     save_checkpoint(tmp_path / "last.pt", last)
     with pytest.raises(CheckpointError, match="does not fit the model its config builds"):
-        train(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored")
+        train(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored", budget={"max_episodes": 2})
 
 
 def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
@@ -247,6 +247,8 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     monkeypatch.setattr(train_module, "StopRequest", StopAfterTwoEpisodes)
     assert train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)["stop_reason"] == "interrupted"
     monkeypatch.undo()
+    with pytest.raises(ConfigError, match="is at episode 2, frame .*, past the budget given \\(max_episodes=2, "):
+        train(tiny_cfg("resume=auto"), tmp_path, budget={"max_episodes": 2})
     summary = train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
 

@@ -14,9 +14,9 @@ import logging
 import random
 import shutil
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -55,8 +55,7 @@ class Progress:
 
 
 #: Stop reasons of a finished run; the budget ones can continue under a larger budget.
-_BUDGET_STOPS = ("max_episodes", "max_frames")
-_FINISHED = ("solved", *_BUDGET_STOPS)
+_FINISHED = ("solved", "max_episodes", "max_frames")
 
 
 def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:
@@ -266,6 +265,10 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
         _check_continuable(run_dir, progress)
         log.info("continuing %s past its %s stop (episode %d, frame %d)", run_dir, progress.stop_reason,
                  progress.episode, progress.frames)
+    elif checkpoint and not budget_left(cfg.budget, progress.episode, progress.frames):
+        raise ConfigError(f"resume: {run_dir} is at episode {progress.episode}, frame {progress.frames}, "
+                          f"past the budget given (max_episodes={cfg.budget.max_episodes}, "
+                          f"max_frames={cfg.budget.max_frames})")
     progress.stop_reason = None
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
 
