@@ -50,12 +50,12 @@ def _status(run_dir: Path, budget: list[str]) -> str:
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
     if summary is not None and summary["stop_reason"] != "interrupted":
-        if not (resumable and budget and summary["stop_reason"] in ("max_episodes", "max_frames")):
-            return "done"
         from omegaconf import OmegaConf
 
-        from torchrl_novelty.train import budget_left
+        from torchrl_novelty.config import BUDGET_STOPS, budget_left
 
+        if not (resumable and budget and summary["stop_reason"] in BUDGET_STOPS):
+            return "done"
         limits = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml").budget,
                                  OmegaConf.from_dotlist(budget).budget)
         return "resumable" if budget_left(limits, summary["episodes"], summary["frames"]) else "done"

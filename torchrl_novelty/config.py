@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -11,8 +11,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ABSENT", "ConfigError", "validate", "with_legacy_defaults", "LEGACY_DEFAULTS", "NOVELTY_DETECTORS", "TIMINGS",
-           "LOGGERS"]
+__all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "TIMINGS",
+           "ConfigError", "budget_left", "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
@@ -22,12 +22,28 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 #: Keys added after runs were saved with this package, each with the value that does what the code
 #: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
 LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
+#: Stop reasons (``summary.json``'s ``stop_reason``) of a run its budget stopped: it can continue under a larger one.
+BUDGET_STOPS = ("max_episodes", "max_frames")
+#: Stop reasons of a finished run (the others: ``interrupted``, ``non_finite``).
+FINISHED_STOPS = ("solved", *BUDGET_STOPS)
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
 
 
 class ConfigError(ValueError):
     """A config value is invalid; the message names the key, the value and what is allowed."""
+
+
+def budget_left(budget: Mapping[str, Any], episodes: int, frames: int) -> bool:
+    """Whether a run at ``episodes`` and ``frames`` is within ``budget`` (``max_episodes``, ``max_frames``).
+
+    Example:
+        >>> budget_left({"max_episodes": 2000, "max_frames": 150000}, 750, 150000)
+        False
+        >>> budget_left({"max_episodes": 2000, "max_frames": None}, 750, 150000)
+        True
+    """
+    return episodes < budget["max_episodes"] and frames < (budget["max_frames"] or float("inf"))
 
 
 def _get(cfg: DictConfig, key: str) -> Any:

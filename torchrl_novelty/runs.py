@@ -18,7 +18,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.config import ABSENT, with_legacy_defaults
+from torchrl_novelty.config import ABSENT, FINISHED_STOPS, with_legacy_defaults
 
 __all__ = ["GroupKey", "RunRecord", "collect_runs", "group_name", "group_runs"]
 
@@ -88,7 +88,7 @@ class RunRecord:
     @property
     def finished(self) -> bool:
         """Whether the run ended by its stop rule (solved or out of budget), not interrupted or still running."""
-        return self.summary is not None and self.summary["stop_reason"] in ("solved", "max_episodes", "max_frames")
+        return self.summary is not None and self.summary["stop_reason"] in FINISHED_STOPS
 
 
 def collect_runs(roots: list[Path]) -> list[RunRecord]:

@@ -28,11 +28,11 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
+from torchrl_novelty.config import FINISHED_STOPS, ConfigError, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
 
-__all__ = ["NonFiniteError", "Progress", "budget_left", "train"]
+__all__ = ["NonFiniteError", "Progress", "train"]
 
 log = logging.getLogger(__name__)
 
@@ -52,10 +52,6 @@ class Progress:
     stop_reason: str | None = None
     #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
     episode_end_frame: int = 0
-
-
-#: Stop reasons of a finished run; the budget ones can continue under a larger budget.
-_FINISHED = ("solved", "max_episodes", "max_frames")
 
 
 def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:
@@ -195,18 +191,6 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
     return saved, checkpoint
 
 
-def budget_left(budget: Mapping[str, Any], episodes: int, frames: int) -> bool:
-    """Whether a run at ``episodes`` and ``frames`` is within ``budget`` (``max_episodes``, ``max_frames``).
-
-    Example:
-        >>> budget_left({"max_episodes": 2000, "max_frames": 150000}, 750, 150000)
-        False
-        >>> budget_left({"max_episodes": 2000, "max_frames": None}, 750, 150000)
-        True
-    """
-    return episodes < budget["max_episodes"] and frames < (budget["max_frames"] or float("inf"))
-
-
 def _check_continuable(run_dir: Path, progress: Progress) -> None:
     """A run stopped by its budget continues only from an episode's end, with its replay buffer."""
     if progress.frames != progress.episode_end_frame:
@@ -258,7 +242,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
-    if progress.stop_reason in _FINISHED:
+    if progress.stop_reason in FINISHED_STOPS:
         if progress.stop_reason == "solved" or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
             return json.loads((run_dir / "summary.json").read_text())
