@@ -29,6 +29,11 @@ import sys
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+from omegaconf import OmegaConf
+
+from torchrl_novelty.config import BUDGET_STOPS, budget_left
+from torchrl_novelty.report import write_report
+
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"
 TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
@@ -50,10 +55,6 @@ def _status(run_dir: Path, budget: list[str]) -> str:
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
     if summary is not None and summary["stop_reason"] != "interrupted":
-        from omegaconf import OmegaConf
-
-        from torchrl_novelty.config import BUDGET_STOPS, budget_left
-
         if not (resumable and budget and summary["stop_reason"] in BUDGET_STOPS):
             return "done"
         limits = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml").budget,
@@ -108,8 +109,6 @@ def main(argv: list[str] | None = None) -> int:
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             for future in as_completed([pool.submit(_run, *cell, args.extra, args.tag) for cell in cells]):
                 log.info(future.result())
-    from torchrl_novelty.report import write_report
-
     write_report([RUNS], TABLES, evaluate_episodes=args.evaluate)
     log.info("wrote %s", TABLES.relative_to(ROOT))
     return 0
