@@ -31,7 +31,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from torchrl_novelty.config import BUDGET_STOPS, budget_left
+from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
 from torchrl_novelty.report import write_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +54,7 @@ def _status(run_dir: Path, budget: list[str]) -> str:
     resumable = (run_dir / "last.pt").is_file() and (run_dir / "buffer").is_dir()
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
-    if summary is not None and summary["stop_reason"] != "interrupted":
+    if summary is not None and summary["stop_reason"] != StopReason.INTERRUPTED:
         if not (resumable and budget and summary["stop_reason"] in BUDGET_STOPS):
             return "done"
         limits = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml").budget,

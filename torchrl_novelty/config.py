@@ -12,7 +12,7 @@ from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
 __all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "TIMINGS",
-           "ConfigError", "budget_left", "validate", "with_legacy_defaults"]
+           "ConfigError", "StopReason", "budget_left", "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
@@ -22,12 +22,30 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 #: Keys added after runs were saved with this package, each with the value that does what the code
 #: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
 LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
-#: Stop reasons (``summary.json``'s ``stop_reason``) of a run its budget stopped: it can continue under a larger one.
-BUDGET_STOPS = ("max_episodes", "max_frames")
-#: Stop reasons of a finished run (the others: ``interrupted``, ``non_finite``).
-FINISHED_STOPS = ("solved", *BUDGET_STOPS)
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
+
+
+class StopReason:
+    """Why a run stopped: ``summary.json``'s ``stop_reason``, kept as plain strings so that the JSON and
+    the checkpoints (read with ``weights_only=True``) hold them as they are.
+
+    Example:
+        >>> StopReason.MAX_FRAMES in BUDGET_STOPS, StopReason.INTERRUPTED in FINISHED_STOPS
+        (True, False)
+    """
+
+    SOLVED = "solved"  #: an episode's extrinsic score beat the env's threshold
+    MAX_EPISODES = "max_episodes"
+    MAX_FRAMES = "max_frames"
+    INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM; the run can resume
+    NON_FINITE = "non_finite"  #: a NaN or inf in a reward or a loss
+
+
+#: Stop reasons of a run its budget stopped: it can continue under a larger one.
+BUDGET_STOPS = (StopReason.MAX_EPISODES, StopReason.MAX_FRAMES)
+#: Stop reasons of a finished run (not interrupted, not broken by a NaN).
+FINISHED_STOPS = (StopReason.SOLVED, *BUDGET_STOPS)
 
 
 class ConfigError(ValueError):

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from torchrl_novelty.config import FINISHED_STOPS, ConfigError, budget_left, validate, with_legacy_defaults
+from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
 
@@ -243,7 +243,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
     if progress.stop_reason in FINISHED_STOPS:
-        if progress.stop_reason == "solved" or not budget_left(cfg.budget, progress.episode, progress.frames):
+        if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
             return json.loads((run_dir / "summary.json").read_text())
         _check_continuable(run_dir, progress)
@@ -339,7 +339,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
                                      "intrinsic": row["intrinsic_score"], "T": round(row["temperature"], 4),
                                      "fps": round(row["fps"])})
                     if row["score"] > parts.threshold:
-                        progress.stop_reason, winning_score = "solved", row["score"]
+                        progress.stop_reason, winning_score = StopReason.SOLVED, row["score"]
                         save_checkpoint(run_dir / "winner.pt", {
                             "kind": "policy", "config": config_yaml, "episode": progress.episode,
                             "frames": row["frames"], "score": row["score"],
@@ -349,19 +349,19 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
                         })
                         break
                     if progress.episode >= max_episodes:
-                        progress.stop_reason = "max_episodes"
+                        progress.stop_reason = StopReason.MAX_EPISODES
                         break
                     if stop.requested:
-                        progress.stop_reason = "interrupted"
+                        progress.stop_reason = StopReason.INTERRUPTED
                         break
                     if checkpoint_every and progress.episode % checkpoint_every == 0:
                         save_last()
                 if progress.stop_reason is None and progress.frames >= max_frames:
-                    progress.stop_reason = "max_frames"
+                    progress.stop_reason = StopReason.MAX_FRAMES
                 if progress.stop_reason is not None:
                     break
     except NonFiniteError as err:
-        progress.stop_reason = "non_finite"
+        progress.stop_reason = StopReason.NON_FINITE
         save_last()
         _write_summary(run_dir, cfg, parts, progress, winning_score)
         raise NonFiniteError(f"{err}; checkpoint saved to {run_dir / 'last.pt'}") from None
@@ -370,8 +370,8 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
         collector.shutdown()
         metrics.close()
 
-    save_last(with_buffer=progress.stop_reason != "solved")  # a run stopped by its budget can continue
-    if progress.stop_reason == "interrupted":
+    save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
+    if progress.stop_reason == StopReason.INTERRUPTED:
         log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
     return _write_summary(run_dir, cfg, parts, progress, winning_score)
 
@@ -380,7 +380,7 @@ def _write_summary(
     run_dir: Path, cfg: DictConfig, parts: Components, progress: Progress, winning_score: float | None
 ) -> dict[str, Any]:
     summary = {
-        "solved": progress.stop_reason == "solved",
+        "solved": progress.stop_reason == StopReason.SOLVED,
         "stop_reason": progress.stop_reason,
         "episodes": progress.episode,
         "frames": progress.frames,
