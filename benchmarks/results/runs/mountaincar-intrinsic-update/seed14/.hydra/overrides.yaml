@@ -5,4 +5,3 @@
 - seed=14
 - logger.progress=false
 - logger.backend=none
-- budget.max_frames=150000
