@@ -85,10 +85,36 @@ def test_a_run_its_cap_stopped_continues_only_under_a_larger_budget(reproduce, t
         assert message.endswith("already done") and reproduce.commands == []
 
 
-def test_a_run_its_cap_stopped_without_a_buffer_is_done(reproduce, tmp_path):
-    _stopped_by_its_cap(tmp_path, buffer=False)
-    assert reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, ["budget.max_frames=400000"],
-                          None).endswith("already done")
+def test_a_run_its_cap_stopped_without_a_buffer_waits_for_rerun_capped(reproduce, tmp_path):
+    run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
+    budget = ["budget.max_frames=400000"]
+    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
+    assert "--rerun-capped starts it afresh" in message
+    assert reproduce.commands == [] and (run_dir / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("budget, starts", [(["budget.max_frames=400000"], True), (["budget.max_frames=150000"], False),
+                                            ([], False)])
+def test_rerun_capped_starts_a_capped_run_afresh_only_under_a_larger_budget(reproduce, tmp_path, budget, starts):
+    run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
+    (run_dir / "metrics.csv").write_text("episode,score\n1,-200\n")
+    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None, rerun_capped=True)
+    if starts:
+        command = reproduce.commands[-1]
+        assert {"env=mountaincar", "timing=stored", "seed=2", *budget} <= set(command)
+        assert not any(arg.startswith("resume=") for arg in command)
+        assert not (run_dir / "metrics.csv").exists()  # the capped run's files went, not mixed into the new run's
+        assert message.endswith("solved after 3 episodes, 300 frames, 1 s")
+    else:
+        assert message.endswith("already done") and reproduce.commands == []
+        assert (run_dir / "metrics.csv").is_file()
+
+
+def test_rerun_capped_still_resumes_a_run_with_its_buffer(reproduce, tmp_path):
+    run_dir = _stopped_by_its_cap(tmp_path)
+    reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, ["budget.max_frames=400000"], None,
+                   rerun_capped=True)
+    assert f"resume={run_dir}" in reproduce.commands[-1] and (run_dir / "last.pt").is_file()
 
 
 def test_an_interrupted_run_resumes_under_the_budget_given(reproduce, tmp_path):
