@@ -1,4 +1,5 @@
-"""The README's Python example runs as written."""
+"""The README stays true: its Python example runs, its test command is CI's, and its table of
+the paper's cells reads as `paper_tables.md` does."""
 
 import re
 
@@ -21,3 +22,29 @@ def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text()
     test_command = next(line for line in readme.splitlines() if line.endswith("python -m pytest"))
     assert test_command in ci
+
+
+def _table_rows(text: str, heading: str) -> list[list[str]]:
+    """The cells of the first markdown table under ``heading``, header and rule left out."""
+    section = text.split(heading, 1)[1]
+    rows = []
+    for line in section.splitlines():
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip("|").split("|")])
+        elif rows:
+            break
+    return rows[2:]
+
+
+def test_readme_cells_match_paper_tables():
+    readme = (ROOT / "README.md").read_text().replace("−", "-")
+    tables = (ROOT / "benchmarks" / "results" / "paper_tables.md").read_text()
+    measured = {
+        (env.split("-v")[0], timing): (success, score)
+        for env, reward, timing, overrides, _, success, _, score, *_ in _table_rows(tables, "# Reproduction")
+        if reward == "intrinsic" and overrides == "–"
+    }
+    rows = _table_rows(readme, "### The paper's cells")
+    assert len(rows) == 7
+    for env, timing, success, _, _, score, *_ in rows:
+        assert (success, score) == measured[env, timing], f"README row {env} {timing} is stale"
