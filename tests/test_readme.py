@@ -40,11 +40,12 @@ def test_readme_cells_match_paper_tables():
     readme = (ROOT / "README.md").read_text().replace("−", "-")
     tables = (ROOT / "benchmarks" / "results" / "paper_tables.md").read_text()
     measured = {
-        (env.split("-v")[0], timing): (success, score)
-        for env, reward, timing, overrides, _, success, _, score, *_ in _table_rows(tables, "# Reproduction")
+        (env.split("-v")[0], timing): (success, paper, score)
+        for env, reward, timing, overrides, _, success, paper, score, *_ in _table_rows(tables, "# Reproduction")
         if reward == "intrinsic" and overrides == "–"
     }
     rows = _table_rows(readme, "### The paper's cells")
     assert len(rows) == 7
-    for env, timing, success, _, _, score, *_ in rows:
-        assert (success, score) == measured[env, timing], f"README row {env} {timing} is stale"
+    for env, timing, success, paper, verdict, score, *_ in rows:
+        readme_row = (success, f"{paper} ({verdict})", score)
+        assert readme_row == measured[env, timing], f"README row {env} {timing} is stale"
