@@ -30,7 +30,7 @@ threads: 1
 resume: null
 budget:
   max_episodes: 2000
-  max_frames: 100000
+  max_frames: null
 agent:
   hidden:
   - 512
@@ -41,6 +41,7 @@ agent:
   gamma: 0.99
   double_dqn: false
   loss_function: smooth_l1
+  huber_delta: 1.0
   target_init: copy
 buffer:
   size: 1000000

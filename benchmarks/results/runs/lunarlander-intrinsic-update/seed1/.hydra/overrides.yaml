@@ -5,4 +5,4 @@
 - seed=1
 - logger.progress=false
 - logger.backend=none
-- budget.max_frames=100000
+- budget.max_frames=null
