@@ -41,3 +41,14 @@ def test_latent_embedding_by_dimension():
 def test_plots_command_explains_a_missing_run(tmp_path, capsys):
     assert main([str(tmp_path / "nope")]) == 1
     assert "error:" in capsys.readouterr().err
+
+
+def test_plots_command_names_files_with_a_prefix(solved_run, tmp_path, capsys):
+    assert main([str(solved_run), "--out", str(tmp_path), "--prefix", "acrobot"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["acrobot_latent.png", "acrobot_scores.png"]
+    assert f"wrote {tmp_path / 'acrobot_scores.png'}" in capsys.readouterr().out
+
+
+def test_plots_command_makes_no_directory_for_a_missing_run(tmp_path):
+    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "figs")]) == 1
+    assert not (tmp_path / "figs").exists() and not (tmp_path / "nope").exists()

@@ -1,4 +1,4 @@
-"""Figures of a run: ``python -m torchrl_novelty.plots RUN_DIR [--out DIR]``.
+"""Figures of a run: ``python -m torchrl_novelty.plots RUN_DIR [--out DIR] [--prefix NAME]``.
 
 - ``scores.png``: the extrinsic and intrinsic score per episode, each min-max
   normalised to [0, 1] (the paper's Figures 2/4/6/8);
@@ -9,6 +9,9 @@
   as two strips (earlier states at y=0, the winning episode at y=1);
 - :func:`plot_learning_curves`, over many runs (the report's ``--curves``): the
   share of runs solved against frames, and the median extrinsic score per episode.
+
+``--prefix NAME`` names the files ``NAME_scores.png`` and ``NAME_latent.png``, so one
+directory can hold the figures of one run per env.
 
 Needs the ``[plots]`` extra (matplotlib, scikit-learn).
 """
@@ -167,13 +170,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.plots", description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None, help="directory for the PNGs (default: the run dir)")
+    parser.add_argument("--prefix", default="", help="file name prefix: NAME gives NAME_scores.png, NAME_latent.png")
     args = parser.parse_args(argv)
     out = args.out or args.run_dir
-    out.mkdir(parents=True, exist_ok=True)
+    stem = f"{args.prefix}_" if args.prefix else ""
     try:
-        written = [plot_scores(args.run_dir, out / "scores.png")]
+        if not args.run_dir.is_dir():
+            raise FileNotFoundError(f"no run directory {args.run_dir}")
+        out.mkdir(parents=True, exist_ok=True)
+        written = [plot_scores(args.run_dir, out / f"{stem}scores.png")]
         if (args.run_dir / "winner.pt").is_file():
-            written.append(plot_latent(args.run_dir, out / "latent.png"))
+            written.append(plot_latent(args.run_dir, out / f"{stem}latent.png"))
     except (FileNotFoundError, ValueError) as err:
         sys.stderr.write(f"error: {err}\n")
         return 1
