@@ -8,8 +8,9 @@ overrides apply to resumed runs too, and a run its budget stopped continues when
 more (``budget.max_frames=400000`` carries on the runs a 150k-frame cap stopped, as if they had
 been started with 400k). Such a run with no buffer left to resume from (``last.pt`` and ``buffer/`` are
 not committed) starts afresh, its old files deleted, only with ``--rerun-capped``. ``--jobs`` runs go in
-parallel (one torch thread each). At the end (and with ``--report-only``) the report is rebuilt from
-every run dir found.
+parallel (one torch thread each). SIGTERM or Ctrl-C (or ``--stop-after`` minutes) starts no more runs and
+passes SIGTERM on to the runs in flight, which save a resumable checkpoint; a run not started keeps its files.
+At the end (and with ``--report-only``) the report is rebuilt from every run dir found.
 
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
@@ -17,6 +18,7 @@ Examples:
     python benchmarks/reproduce.py --env acrobot --novelty rnd --tag window --seeds 0-2 novelty.stats_window=25600
     python benchmarks/reproduce.py --env mountaincar --timing stored --seeds 0-19 budget.max_frames=400000
     python benchmarks/reproduce.py --env mountaincar --timing stored --seeds 0-4 --rerun-capped budget.max_frames=400000
+    python benchmarks/reproduce.py --env lunarlander --timing update --seeds 5-9 --stop-after 150
     python benchmarks/reproduce.py --report-only
 """
 
@@ -28,21 +30,66 @@ import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor, as_completed
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
 from torchrl_novelty.report import write_report
+from torchrl_novelty.signals import StopRequest
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"
 TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
 
+#: Seconds between the main thread's looks at a stop request or the ``--stop-after`` deadline.
+POLL_S = 5.0
+
 log = logging.getLogger("reproduce")
+
+
+class RunProcesses:
+    """The ``run.py`` processes in flight: starts them unless a stop was requested, and stops them.
+
+    Each run gets a session of its own, so a Ctrl-C in the terminal reaches only this script, which
+    passes on one SIGTERM (a second signal would make ``run.py`` stop without a checkpoint).
+    """
+
+    def __init__(self) -> None:
+        self.stopping = False
+        self._running: set[subprocess.Popen] = set()
+        self._lock = threading.Lock()
+
+    def start(self, command: list[str], delete_first: Path | None = None) -> subprocess.Popen | None:
+        """Deletes ``delete_first`` (a capped run's old files) and starts ``command``; neither when a stop was
+        requested (returns None)."""
+        with self._lock:
+            if self.stopping:
+                return None
+            if delete_first is not None:
+                shutil.rmtree(delete_first)
+            process = subprocess.Popen(command, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                       start_new_session=True)
+            self._running.add(process)
+            return process
+
+    def finished(self, process: subprocess.Popen) -> None:
+        with self._lock:
+            self._running.discard(process)
+
+    def stop(self) -> None:
+        """Starts no more runs and sends SIGTERM to those in flight."""
+        with self._lock:
+            self.stopping = True
+            for process in self._running:
+                process.send_signal(signal.SIGTERM)
 
 
 def _seeds(text: str) -> list[int]:
@@ -70,8 +117,8 @@ def _status(run_dir: Path, budget: list[str]) -> str:
     return "resumable" if resumable else "new"
 
 
-def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str], tag: str | None,
-         rerun_capped: bool = False) -> str:
+def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str],
+         tag: str | None, rerun_capped: bool = False) -> str:
     parts = [env, reward, timing, None if novelty == "autoencoder" else novelty, tag]
     cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
@@ -79,24 +126,43 @@ def _run(env: str, reward: str, timing: str, novelty: str, seed: int, extra: lis
     status = _status(run_dir, budget)
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
-    if status == "capped":
-        if not rerun_capped:
-            return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer/ to resume "
-                    "from; --rerun-capped starts it afresh under the budget given")
-        shutil.rmtree(run_dir)
+    if status == "capped" and not rerun_capped:
+        return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer/ to resume "
+                "from; --rerun-capped starts it afresh under the budget given")
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:
         args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"novelty={novelty}", f"seed={seed}",
                 "logger.progress=false", "logger.backend=none", *extra]
     command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
-    environment = {**os.environ, "OMP_NUM_THREADS": "1"}
-    result = subprocess.run(command, cwd=ROOT, env=environment, capture_output=True, text=True)
-    if result.returncode != 0:
-        return f"{run_dir.relative_to(ROOT)}: FAILED ({result.stderr.strip().splitlines()[-1:]})"
+    process = processes.start(command, delete_first=run_dir if status == "capped" else None)
+    if process is None:
+        return f"{run_dir.relative_to(ROOT)}: not started (stop requested)"
+    _, stderr = process.communicate()
+    processes.finished(process)
+    if process.returncode < 0:  # a stop request that came before run.py could catch it
+        return f"{run_dir.relative_to(ROOT)}: killed by {signal.Signals(-process.returncode).name} while starting"
+    if process.returncode != 0:
+        return f"{run_dir.relative_to(ROOT)}: FAILED ({stderr.strip().splitlines()[-1:]})"
     summary = json.loads((run_dir / "summary.json").read_text())
     return (f"{run_dir.relative_to(ROOT)}: {summary['stop_reason']} after {summary['episodes']} episodes, "
             f"{summary['frames']} frames, {summary['wall_time']:.0f} s")
+
+
+def _run_all(cells: list[tuple], args: argparse.Namespace) -> None:
+    processes = RunProcesses()
+    deadline = None if args.stop_after is None else time.monotonic() + 60 * args.stop_after
+    with StopRequest() as stop, ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        pending = {pool.submit(_run, processes, *cell, args.extra, args.tag, args.rerun_capped) for cell in cells}
+        while pending:
+            done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+            for future in done:
+                log.info(future.result())
+            out_of_time = deadline is not None and time.monotonic() >= deadline
+            if (stop.requested or out_of_time) and not processes.stopping:
+                log.warning("%s: starting no more runs, stopping those in flight with a checkpoint",
+                            stop.signal_name or f"--stop-after {args.stop_after:g} min")
+                processes.stop()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rerun-capped", action="store_true",
                         help="start afresh (deleting its files) a run its budget stopped that the budget given "
                              "raises, when it has no buffer to resume from")
+    parser.add_argument("--stop-after", type=float, default=None, metavar="MINUTES",
+                        help="then start no more runs and stop those in flight with a resumable checkpoint")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("extra", nargs="*", help="more run.py overrides, e.g. agent.loss_function=logcosh")
     args = parser.parse_args(argv)
@@ -122,10 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, _seeds(args.seeds)))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
-        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            futures = [pool.submit(_run, *cell, args.extra, args.tag, args.rerun_capped) for cell in cells]
-            for future in as_completed(futures):
-                log.info(future.result())
+        _run_all(cells, args)
     write_report([RUNS], TABLES, evaluate_episodes=args.evaluate)
     log.info("wrote %s", TABLES.relative_to(ROOT))
     return 0

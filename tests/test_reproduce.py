@@ -1,11 +1,38 @@
 """benchmarks/reproduce.py: which command each run dir gets (no training here)."""
 
 import json
-import subprocess
+import os
+import signal
+import threading
+from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from conftest import ROOT, load_script
+
+
+class FakeProcess:
+    """Stands in for a ``run.py`` process: writes the summary a run leaves; ``blocking`` ones end on SIGTERM."""
+
+    def __init__(self, command, blocking=False):
+        self.command, self.signals, self.returncode = command, [], 0
+        self.run_dir = Path(next(arg.split("=", 1)[1] for arg in command if arg.startswith("hydra.run.dir=")))
+        self._ended = threading.Event()
+        if not blocking:
+            self._ended.set()
+
+    def send_signal(self, signum):
+        self.signals.append(signum)
+        self._ended.set()
+
+    def communicate(self):
+        self._ended.wait(timeout=10)
+        stop_reason = "interrupted" if self.signals else "solved"
+        summary = {"stop_reason": stop_reason, "episodes": 3, "frames": 300, "wall_time": 1.0}
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "summary.json").write_text(json.dumps(summary))
+        return "", ""
 
 
 @pytest.fixture
@@ -13,24 +40,25 @@ def reproduce(tmp_path, monkeypatch):
     module = load_script(ROOT / "benchmarks" / "reproduce.py")
     monkeypatch.setattr(module, "ROOT", tmp_path)
     monkeypatch.setattr(module, "RUNS", tmp_path / "runs")
-    commands = []
+    monkeypatch.setattr(module, "TABLES", tmp_path / "paper_tables.md")
+    monkeypatch.setattr(module, "POLL_S", 0.01)
+    monkeypatch.setattr(module, "write_report", lambda *args, **kwargs: None)
+    module.started = []
+    module.blocking = False
 
-    def fake_run(command, **kwargs):
-        commands.append(command)
-        run_dir = next(arg.split("=", 1)[1] for arg in command if arg.startswith("hydra.run.dir="))
-        summary = {"stop_reason": "solved", "episodes": 3, "frames": 300, "wall_time": 1.0}
-        (tmp_path / run_dir).mkdir(parents=True, exist_ok=True)
-        (tmp_path / run_dir / "summary.json").write_text(json.dumps(summary))
-        return subprocess.CompletedProcess(command, 0, "", "")
+    def fake_popen(command, **kwargs):
+        assert kwargs["start_new_session"]  # so that a Ctrl-C reaches the run once, from reproduce.py
+        module.started.append(FakeProcess(command, module.blocking))
+        return module.started[-1]
 
-    monkeypatch.setattr(module.subprocess, "run", fake_run)
-    module.commands = commands
+    monkeypatch.setattr(module.subprocess, "Popen", fake_popen)
+    module.processes = module.RunProcesses()
     return module
 
 
 def test_a_new_run_gets_its_cell_and_seed(reproduce, tmp_path):
-    message = reproduce._run("acrobot", "intrinsic", "update", "rnd", 3, ["budget.max_frames=100"], "window")
-    command = reproduce.commands[-1]
+    message = reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "rnd", 3, ["budget.max_frames=100"], "window")
+    command = reproduce.started[-1].command
     assert {"env=acrobot", "reward=intrinsic", "timing=update", "novelty=rnd", "seed=3",
             "budget.max_frames=100"} <= set(command)
     assert f"hydra.run.dir={tmp_path / 'runs' / 'acrobot-intrinsic-update-rnd-window' / 'seed3'}" in command
@@ -41,8 +69,8 @@ def test_an_interrupted_run_resumes_and_keeps_its_first_overrides(reproduce, tmp
     run_dir = tmp_path / "runs" / "acrobot-intrinsic-update" / "seed0"
     (run_dir / "buffer").mkdir(parents=True)
     (run_dir / "last.pt").write_bytes(b"")
-    reproduce._run("acrobot", "intrinsic", "update", "autoencoder", 0, [], None)
-    command = reproduce.commands[-1]
+    reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "autoencoder", 0, [], None)
+    command = reproduce.started[-1].command
     assert f"resume={run_dir}" in command
     assert "hydra.output_subdir=null" in command  # else Hydra overwrites .hydra/overrides.yaml with resume=...
     assert not any(arg.startswith("env=") for arg in command)
@@ -52,8 +80,8 @@ def test_a_finished_run_is_skipped(reproduce, tmp_path):
     run_dir = tmp_path / "runs" / "acrobot-intrinsic-update" / "seed1"
     run_dir.mkdir(parents=True)
     (run_dir / "summary.json").write_text(json.dumps({"stop_reason": "max_frames"}))
-    assert reproduce._run("acrobot", "intrinsic", "update", "autoencoder", 1, [], None).endswith("already done")
-    assert reproduce.commands == []
+    assert reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "autoencoder", 1, [], None).endswith("already done")
+    assert reproduce.started == []
 
 
 def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
@@ -78,19 +106,19 @@ def _stopped_by_its_cap(tmp_path, buffer=True):
                                                (["budget.max_episodes=750"], False)])
 def test_a_run_its_cap_stopped_continues_only_under_a_larger_budget(reproduce, tmp_path, budget, continues):
     run_dir = _stopped_by_its_cap(tmp_path)
-    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
     if continues:
-        assert reproduce.commands[-1][2:2 + 2 + len(budget)] == [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
+        assert reproduce.started[-1].command[2:2 + 2 + len(budget)] == [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:
-        assert message.endswith("already done") and reproduce.commands == []
+        assert message.endswith("already done") and reproduce.started == []
 
 
 def test_a_run_its_cap_stopped_without_a_buffer_waits_for_rerun_capped(reproduce, tmp_path):
     run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
     budget = ["budget.max_frames=400000"]
-    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
     assert "--rerun-capped starts it afresh" in message
-    assert reproduce.commands == [] and (run_dir / "summary.json").is_file()
+    assert reproduce.started == [] and (run_dir / "summary.json").is_file()
 
 
 @pytest.mark.parametrize("budget, starts", [(["budget.max_frames=400000"], True), (["budget.max_frames=150000"], False),
@@ -98,28 +126,63 @@ def test_a_run_its_cap_stopped_without_a_buffer_waits_for_rerun_capped(reproduce
 def test_rerun_capped_starts_a_capped_run_afresh_only_under_a_larger_budget(reproduce, tmp_path, budget, starts):
     run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
     (run_dir / "metrics.csv").write_text("episode,score\n1,-200\n")
-    message = reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None, rerun_capped=True)
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None, rerun_capped=True)
     if starts:
-        command = reproduce.commands[-1]
+        command = reproduce.started[-1].command
         assert {"env=mountaincar", "timing=stored", "seed=2", *budget} <= set(command)
         assert not any(arg.startswith("resume=") for arg in command)
         assert not (run_dir / "metrics.csv").exists()  # the capped run's files went, not mixed into the new run's
         assert message.endswith("solved after 3 episodes, 300 frames, 1 s")
     else:
-        assert message.endswith("already done") and reproduce.commands == []
+        assert message.endswith("already done") and reproduce.started == []
         assert (run_dir / "metrics.csv").is_file()
 
 
 def test_rerun_capped_still_resumes_a_run_with_its_buffer(reproduce, tmp_path):
     run_dir = _stopped_by_its_cap(tmp_path)
-    reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 2, ["budget.max_frames=400000"], None,
+    reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, ["budget.max_frames=400000"], None,
                    rerun_capped=True)
-    assert f"resume={run_dir}" in reproduce.commands[-1] and (run_dir / "last.pt").is_file()
+    assert f"resume={run_dir}" in reproduce.started[-1].command and (run_dir / "last.pt").is_file()
 
 
 def test_an_interrupted_run_resumes_under_the_budget_given(reproduce, tmp_path):
     run_dir = tmp_path / "runs" / "mountaincar-intrinsic-stored" / "seed1"
     (run_dir / "buffer").mkdir(parents=True)
     (run_dir / "last.pt").write_bytes(b"")
-    reproduce._run("mountaincar", "intrinsic", "stored", "autoencoder", 1, ["budget.max_frames=150000"], None)
-    assert reproduce.commands[-1][2:5] == [f"resume={run_dir}", "hydra.output_subdir=null", "budget.max_frames=150000"]
+    reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 1, ["budget.max_frames=150000"], None)
+    assert reproduce.started[-1].command[2:5] == [f"resume={run_dir}", "hydra.output_subdir=null", "budget.max_frames=150000"]
+
+
+def test_a_stop_request_starts_no_run_and_keeps_a_capped_runs_files(reproduce, tmp_path):
+    run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
+    reproduce.processes.stop()
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2,
+                             ["budget.max_frames=400000"], None, rerun_capped=True)
+    assert message.endswith("not started (stop requested)")
+    assert reproduce.started == [] and (run_dir / "summary.json").is_file()
+
+
+def test_sigterm_stops_the_runs_in_flight_with_one_sigterm_and_starts_no_more(reproduce, monkeypatch):
+    reproduce.blocking = True
+    popen = reproduce.subprocess.Popen
+
+    def popen_then_sigterm(command, **kwargs):
+        process = popen(command, **kwargs)
+        if len(reproduce.started) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)  # as `kill <pid of reproduce.py>` while seed 0 runs
+        return process
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", popen_then_sigterm)
+    assert reproduce.main(["--env", "acrobot", "--timing", "update", "--seeds", "0-1", "--jobs", "1"]) == 0
+    assert [process.run_dir.name for process in reproduce.started] == ["seed0"]
+    assert reproduce.started[0].signals == [signal.SIGTERM]
+
+
+def test_stop_after_stops_the_runs_in_flight_once_its_minutes_are_up(reproduce, monkeypatch):
+    reproduce.blocking = True
+    clock = SimpleNamespace(monotonic=lambda: 600.0 if reproduce.started else 0.0)  # 10 min pass once seed 0 runs
+    monkeypatch.setattr(reproduce, "time", clock)
+    argv = ["--env", "acrobot", "--timing", "update", "--seeds", "0-1", "--jobs", "1", "--stop-after", "5"]
+    assert reproduce.main(argv) == 0
+    assert [process.run_dir.name for process in reproduce.started] == ["seed0"]
+    assert reproduce.started[0].signals == [signal.SIGTERM]

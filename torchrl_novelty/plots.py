@@ -174,9 +174,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     out = args.out or args.run_dir
     stem = f"{args.prefix}_" if args.prefix else ""
+    if not args.run_dir.is_dir():
+        sys.stderr.write(f"error: no run directory {args.run_dir}\n")
+        return 1
     try:
-        if not args.run_dir.is_dir():
-            raise FileNotFoundError(f"no run directory {args.run_dir}")
         out.mkdir(parents=True, exist_ok=True)
         written = [plot_scores(args.run_dir, out / f"{stem}scores.png")]
         if (args.run_dir / "winner.pt").is_file():
