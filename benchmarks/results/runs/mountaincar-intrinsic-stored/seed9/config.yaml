@@ -30,7 +30,7 @@ threads: 1
 resume: null
 budget:
   max_episodes: 2000
-  max_frames: 150000
+  max_frames: 400000
 agent:
   hidden:
   - 512

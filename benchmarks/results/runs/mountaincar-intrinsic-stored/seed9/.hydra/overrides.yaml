@@ -5,4 +5,4 @@
 - seed=9
 - logger.progress=false
 - logger.backend=none
-- budget.max_frames=150000
+- budget.max_frames=400000
