@@ -57,14 +57,22 @@ log = logging.getLogger("reproduce")
 class RunProcesses:
     """The ``run.py`` processes in flight: starts them unless a stop was requested, and stops them.
 
-    Each run gets a session of its own, so a Ctrl-C in the terminal reaches only this script, which
-    passes on one SIGTERM (a second signal would make ``run.py`` stop without a checkpoint).
+    A run that gets this script's SIGTERM as well as the same signal from elsewhere (Ctrl-C in the terminal
+    reaches the whole process group, Slurm signals every process of a job) takes them as one stop request;
+    a second Ctrl-C stops everything at once, without checkpoints.
     """
 
-    def __init__(self) -> None:
-        self.stopping = False
+    def __init__(self, stop_request: StopRequest) -> None:
+        self.stopped = False
+        self._stop_request = stop_request
         self._running: set[subprocess.Popen] = set()
         self._lock = threading.Lock()
+
+    @property
+    def stopping(self) -> bool:
+        """A stop was requested: by :meth:`stop`, or by a signal the main thread has not acted on yet (a run
+        that got the same signal may end before it does, and its thread must not start the next)."""
+        return self.stopped or self._stop_request.requested
 
     def start(self, command: list[str], delete_first: Path | None = None) -> subprocess.Popen | None:
         """Deletes ``delete_first`` (a capped run's old files) and starts ``command``; neither when a stop was
@@ -75,8 +83,7 @@ class RunProcesses:
             if delete_first is not None:
                 shutil.rmtree(delete_first)
             process = subprocess.Popen(command, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
-                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                       start_new_session=True)
+                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             self._running.add(process)
             return process
 
@@ -87,7 +94,7 @@ class RunProcesses:
     def stop(self) -> None:
         """Starts no more runs and sends SIGTERM to those in flight."""
         with self._lock:
-            self.stopping = True
+            self.stopped = True
             for process in self._running:
                 process.send_signal(signal.SIGTERM)
 
@@ -140,28 +147,29 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
         return f"{run_dir.relative_to(ROOT)}: not started (stop requested)"
     _, stderr = process.communicate()
     processes.finished(process)
-    if process.returncode < 0:  # a stop request that came before run.py could catch it
-        return f"{run_dir.relative_to(ROOT)}: killed by {signal.Signals(-process.returncode).name} while starting"
-    if process.returncode != 0:
-        return f"{run_dir.relative_to(ROOT)}: FAILED ({stderr.strip().splitlines()[-1:]})"
+    if process.returncode != 0:  # with a stop request: one that came before run.py could catch it
+        outcome = "stopped while starting, without a checkpoint" if processes.stopping else "FAILED"
+        last_line = stderr.strip().splitlines()[-1:]
+        return f"{run_dir.relative_to(ROOT)}: {outcome} (exit code {process.returncode}: {last_line})"
     summary = json.loads((run_dir / "summary.json").read_text())
     return (f"{run_dir.relative_to(ROOT)}: {summary['stop_reason']} after {summary['episodes']} episodes, "
             f"{summary['frames']} frames, {summary['wall_time']:.0f} s")
 
 
 def _run_all(cells: list[tuple], args: argparse.Namespace) -> None:
-    processes = RunProcesses()
     deadline = None if args.stop_after is None else time.monotonic() + 60 * args.stop_after
-    with StopRequest() as stop, ThreadPoolExecutor(max_workers=args.jobs) as pool:
+    with StopRequest(action="starting no more runs, stopping those in flight with a checkpoint") as stop, \
+            ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        processes = RunProcesses(stop)
         pending = {pool.submit(_run, processes, *cell, args.extra, args.tag, args.rerun_capped) for cell in cells}
         while pending:
             done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for future in done:
                 log.info(future.result())
             out_of_time = deadline is not None and time.monotonic() >= deadline
-            if (stop.requested or out_of_time) and not processes.stopping:
-                log.warning("%s: starting no more runs, stopping those in flight with a checkpoint",
-                            stop.signal_name or f"--stop-after {args.stop_after:g} min")
+            if (stop.requested or out_of_time) and not processes.stopped:
+                if not stop.requested:
+                    log.warning("--stop-after %g min: %s", args.stop_after, stop.action)
                 processes.stop()
 
 
@@ -190,7 +198,11 @@ def main(argv: list[str] | None = None) -> int:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, _seeds(args.seeds)))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
-        _run_all(cells, args)
+        try:
+            _run_all(cells, args)
+        except KeyboardInterrupt as error:  # a second Ctrl-C (from a terminal the runs got it too: no checkpoints)
+            log.error("%s; the report is not rewritten", error)
+            return 130
     write_report([RUNS], TABLES, evaluate_episodes=args.evaluate)
     log.info("wrote %s", TABLES.relative_to(ROOT))
     return 0

@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -15,8 +16,8 @@ from conftest import ROOT, load_script
 class FakeProcess:
     """Stands in for a ``run.py`` process: writes the summary a run leaves; ``blocking`` ones end on SIGTERM."""
 
-    def __init__(self, command, blocking=False):
-        self.command, self.signals, self.returncode = command, [], 0
+    def __init__(self, command, blocking=False, returncode=0):
+        self.command, self.signals, self.returncode = command, [], returncode
         self.run_dir = Path(next(arg.split("=", 1)[1] for arg in command if arg.startswith("hydra.run.dir=")))
         self._ended = threading.Event()
         if not blocking:
@@ -28,6 +29,8 @@ class FakeProcess:
 
     def communicate(self):
         self._ended.wait(timeout=10)
+        if self.returncode != 0:
+            return "", "Traceback (most recent call last):\nKeyboardInterrupt\n"
         stop_reason = "interrupted" if self.signals else "solved"
         summary = {"stop_reason": stop_reason, "episodes": 3, "frames": 300, "wall_time": 1.0}
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -45,14 +48,14 @@ def reproduce(tmp_path, monkeypatch):
     monkeypatch.setattr(module, "write_report", lambda *args, **kwargs: None)
     module.started = []
     module.blocking = False
+    module.returncode = 0
 
     def fake_popen(command, **kwargs):
-        assert kwargs["start_new_session"]  # so that a Ctrl-C reaches the run once, from reproduce.py
-        module.started.append(FakeProcess(command, module.blocking))
+        module.started.append(FakeProcess(command, module.blocking, module.returncode))
         return module.started[-1]
 
     monkeypatch.setattr(module.subprocess, "Popen", fake_popen)
-    module.processes = module.RunProcesses()
+    module.processes = module.RunProcesses(module.StopRequest())
     return module
 
 
@@ -178,6 +181,47 @@ def test_sigterm_stops_the_runs_in_flight_with_one_sigterm_and_starts_no_more(re
     assert reproduce.started[0].signals == [signal.SIGTERM]
 
 
+def _signal_and_wait(signum):
+    """Sends ``signum`` to this process and waits until reproduce.py's stop request (main thread) has it."""
+    stop_request = signal.getsignal(signum).__self__
+    os.kill(os.getpid(), signum)
+    deadline = time.monotonic() + 10
+    while not stop_request.requested and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def test_a_run_that_the_same_sigterm_ends_first_starts_no_next_one(reproduce, monkeypatch):
+    # `kill -TERM -<group>` (or Slurm) signals the runs too: seed 0 may end before the main thread looks again
+    monkeypatch.setattr(reproduce, "POLL_S", 30.0)
+    popen = reproduce.subprocess.Popen
+
+    def popen_then_sigterm(command, **kwargs):
+        if not reproduce.started:
+            _signal_and_wait(signal.SIGTERM)
+        return popen(command, **kwargs)  # seed 0 ends at once, as a run that got the signal too
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", popen_then_sigterm)
+    assert reproduce.main(["--env", "acrobot", "--timing", "update", "--seeds", "0-1", "--jobs", "1"]) == 0
+    assert [process.run_dir.name for process in reproduce.started] == ["seed0"]
+
+
+def test_a_second_ctrl_c_exits_130_without_a_report(reproduce, monkeypatch):
+    monkeypatch.setattr(reproduce, "POLL_S", 30.0)
+    reports = []
+    monkeypatch.setattr(reproduce, "write_report", lambda *args, **kwargs: reports.append(args))
+    popen = reproduce.subprocess.Popen
+
+    def popen_then_ctrl_c_twice(command, **kwargs):
+        if not reproduce.started:
+            _signal_and_wait(signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+        return popen(command, **kwargs)
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", popen_then_ctrl_c_twice)
+    assert reproduce.main(["--env", "acrobot", "--timing", "update", "--seeds", "0-1", "--jobs", "1"]) == 130
+    assert [process.run_dir.name for process in reproduce.started] == ["seed0"] and reports == []
+
+
 def test_stop_after_stops_the_runs_in_flight_once_its_minutes_are_up(reproduce, monkeypatch):
     reproduce.blocking = True
     clock = SimpleNamespace(monotonic=lambda: 600.0 if reproduce.started else 0.0)  # 10 min pass once seed 0 runs
@@ -186,3 +230,17 @@ def test_stop_after_stops_the_runs_in_flight_once_its_minutes_are_up(reproduce, 
     assert reproduce.main(argv) == 0
     assert [process.run_dir.name for process in reproduce.started] == ["seed0"]
     assert reproduce.started[0].signals == [signal.SIGTERM]
+
+
+@pytest.mark.parametrize("stopping, outcome", [(False, "FAILED"), (True, "stopped while starting, without a checkpoint")])
+def test_a_run_that_exits_with_an_error_is_reported_with_its_exit_code(reproduce, monkeypatch, stopping, outcome):
+    reproduce.returncode = 1  # as a run.py that a Ctrl-C reached before it had installed its handler
+    popen = reproduce.subprocess.Popen
+
+    def popen_then_stop(command, **kwargs):
+        reproduce.processes.stopped = stopping  # a stop request right after the start
+        return popen(command, **kwargs)
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", popen_then_stop)
+    message = reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "autoencoder", 0, [], None)
+    assert message.endswith(f"{outcome} (exit code 1: ['KeyboardInterrupt'])")

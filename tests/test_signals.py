@@ -13,11 +13,27 @@ def test_first_signal_requests_a_stop(sig):
         assert stop.requested and stop.signal_name == signal.Signals(sig).name
 
 
-def test_second_signal_aborts():
+@pytest.mark.parametrize("first", [signal.SIGINT, signal.SIGTERM])
+def test_a_ctrl_c_after_a_stop_request_aborts(first):
     with StopRequest():
-        os.kill(os.getpid(), signal.SIGTERM)
-        with pytest.raises(KeyboardInterrupt, match="second SIGINT"):
+        os.kill(os.getpid(), first)
+        with pytest.raises(KeyboardInterrupt, match="SIGINT after a stop request"):
             os.kill(os.getpid(), signal.SIGINT)
+
+
+@pytest.mark.parametrize("again", [signal.SIGTERM, signal.SIGUSR2])
+def test_a_repeated_sigterm_is_the_same_request(again):
+    # e.g. Slurm signals every process of the job, and reproduce.py passes one more on to its runs
+    with StopRequest() as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), again)
+        assert stop.requested and stop.signal_name == "SIGTERM"
+
+
+def test_the_log_line_says_what_the_program_does(caplog):
+    with StopRequest(action="starting no more runs") as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert stop.requested and "SIGTERM received: starting no more runs" in caplog.text
 
 
 def test_previous_handlers_come_back():

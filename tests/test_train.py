@@ -1,4 +1,6 @@
 import json
+import os
+import signal
 
 import pytest
 import torch
@@ -16,7 +18,8 @@ def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
     summary = train(tiny_cfg("budget.max_episodes=3"), tmp_path)
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert summary["episodes"] == 3 and summary["stop_reason"] == "max_episodes" and not summary["solved"]
-    assert summary["machine"] == cpu_model() and summary["machine"].endswith("cores)")
+    capability = torch.backends.cpu.get_cpu_capability()  # AVX2, AVX512, ...: same CPU name, other speed
+    assert summary["machine"] == cpu_model() and summary["machine"].endswith(f"cores, {capability})")
     rows = read_metrics(tmp_path / "metrics.csv")
     assert [int(r["episode"]) for r in rows] == [1, 2, 3]
     assert set(rows[0]) == set(METRICS)
@@ -251,6 +254,35 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
         train(tiny_cfg("resume=auto"), tmp_path, budget={"max_episodes": 2})
     summary = train(tiny_cfg("budget.max_episodes=4", "resume=auto"), tmp_path)
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
+
+
+def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run_is_saved(tiny_cfg, tmp_path,
+                                                                                          monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    finished_episodes = train_module._finished_episodes
+
+    def sigusr2_after_the_first_episode(*args):
+        rows = finished_episodes(*args)
+        if rows:
+            os.kill(os.getpid(), signal.SIGUSR2)  # as submitit before a Slurm time limit
+        return rows
+
+    seen_by_the_handler = []
+
+    def requeue_and_exit(signum, frame):  # what submitit's handler does
+        seen_by_the_handler.append(json.loads((tmp_path / "summary.json").read_text())["stop_reason"])
+        seen_by_the_handler.append(load_checkpoint(tmp_path / "last.pt")["progress"]["episode"])
+        raise SystemExit(-1)
+
+    monkeypatch.setattr(train_module, "_finished_episodes", sigusr2_after_the_first_episode)
+    previous = signal.signal(signal.SIGUSR2, requeue_and_exit)
+    try:
+        with pytest.raises(SystemExit):
+            train(tiny_cfg("budget.max_episodes=50"), tmp_path)
+    finally:
+        signal.signal(signal.SIGUSR2, previous)
+    assert seen_by_the_handler == ["interrupted", 1] and (tmp_path / "buffer").is_dir()
 
 
 def test_a_solved_run_keeps_no_replay_buffer(tmp_path):

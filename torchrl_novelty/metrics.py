@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import torch
 from torchrl.record.loggers import Logger, get_logger
 
 __all__ = ["METRICS", "TIMING", "MetricsWriter", "cpu_model", "read_metrics"]
@@ -117,16 +118,18 @@ def read_metrics(path: str | Path) -> list[dict[str, str]]:
 
 
 def cpu_model() -> str:
-    """The machine's CPU and core count, to say where wall-clock numbers were measured.
+    """The machine's CPU, core count and the vector instructions torch uses, to say where wall-clock
+    numbers were measured (one CPU name can hide machines of very different speed).
 
     Example:
-        >>> cpu_model().endswith("cores)")  # e.g. 'Intel(R) Xeon(R) Processor @ 2.00GHz (2 cores)'
+        >>> cpu_model().endswith(")")  # e.g. 'Intel(R) Xeon(R) Processor @ 2.00GHz (2 cores, AVX512)'
         True
     """
+    cores = f"{os.cpu_count()} cores, {torch.backends.cpu.get_cpu_capability()}"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
+                return line.split(":", 1)[1].strip() + f" ({cores})"
     except OSError:
         pass
-    return f"{os.cpu_count()} cores"
+    return cores

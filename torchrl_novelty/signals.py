@@ -13,14 +13,21 @@ log = logging.getLogger(__name__)
 
 
 class StopRequest:
-    """Context manager: the first SIGINT/SIGTERM/SIGUSR2 sets :attr:`requested`; a second one aborts.
+    """Context manager: the first SIGINT/SIGTERM/SIGUSR2 sets :attr:`requested`; a second Ctrl-C aborts.
 
     The training loop polls :attr:`requested` at episode boundaries, writes a
-    resumable checkpoint and returns. On leaving the context, a signal that
-    arrived is handed on to the handler that was installed before, if it was a
-    Python function: submitit's SIGUSR2 handler (sent before a Slurm time limit)
-    then requeues the job, which continues with ``resume=auto``. Outside the main
-    thread (where Python cannot install signal handlers) it does nothing.
+    resumable checkpoint and returns. A SIGINT after the first signal raises
+    ``KeyboardInterrupt`` (Ctrl-C twice: stop now, without a checkpoint); a
+    repeated SIGTERM or SIGUSR2 is the same request again, since a scheduler or a
+    driver script may signal every process of a job (and sends SIGKILL when it
+    means it). On leaving the context, a signal that arrived is handed on to the
+    handler that was installed before, if it was a Python function: submitit's
+    SIGUSR2 handler (sent before a Slurm time limit) then requeues the job, which
+    continues with ``resume=auto``. Outside the main thread (where Python cannot
+    install signal handlers) it does nothing.
+
+    Args:
+        action: what the program does on a stop request, for the log line the first signal writes.
 
     Examples:
         >>> with StopRequest() as stop:
@@ -30,7 +37,8 @@ class StopRequest:
 
     _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR2)
 
-    def __init__(self) -> None:
+    def __init__(self, action: str = "finishing the episode, then saving a resumable checkpoint") -> None:
+        self.action = action
         self.requested = False
         self.signal_name: str | None = None
         self._received: int | None = None
@@ -38,11 +46,13 @@ class StopRequest:
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.requested:
-            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopping without a checkpoint")
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt("SIGINT after a stop request: stopping without a checkpoint")
+            return
         self.requested = True
         self._received = signum
         self.signal_name = signal.Signals(signum).name
-        log.warning("%s received: finishing the episode, then saving a resumable checkpoint", self.signal_name)
+        log.warning("%s received: %s", self.signal_name, self.action)
 
     def __enter__(self) -> StopRequest:
         if threading.current_thread() is threading.main_thread():

@@ -304,8 +304,10 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
 
     bar = tqdm(total=cfg.budget.max_episodes, initial=progress.episode, unit="ep",
                disable=not cfg.logger.progress, dynamic_ncols=True)
-    try:
-        with StopRequest() as stop:
+    # The stop request spans the final checkpoint: a repeated SIGTERM cannot kill the save, and a handler
+    # installed before (submitit's requeue on SIGUSR2, which exits) runs only once the run is saved.
+    with StopRequest() as stop:
+        try:
             for batch in collector:
                 # Store the frames, then anneal the temperature by as many frames.
                 frames_before = progress.frames
@@ -360,20 +362,20 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
                     progress.stop_reason = StopReason.MAX_FRAMES
                 if progress.stop_reason is not None:
                     break
-    except NonFiniteError as err:
-        progress.stop_reason = StopReason.NON_FINITE
-        save_last()
-        _write_summary(run_dir, cfg, parts, progress, winning_score)
-        raise NonFiniteError(f"{err}; checkpoint saved to {run_dir / 'last.pt'}") from None
-    finally:
-        bar.close()
-        collector.shutdown()
-        metrics.close()
+        except NonFiniteError as err:
+            progress.stop_reason = StopReason.NON_FINITE
+            save_last()
+            _write_summary(run_dir, cfg, parts, progress, winning_score)
+            raise NonFiniteError(f"{err}; checkpoint saved to {run_dir / 'last.pt'}") from None
+        finally:
+            bar.close()
+            collector.shutdown()
+            metrics.close()
 
-    save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
-    if progress.stop_reason == StopReason.INTERRUPTED:
-        log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
-    return _write_summary(run_dir, cfg, parts, progress, winning_score)
+        save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
+        if progress.stop_reason == StopReason.INTERRUPTED:
+            log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
+        return _write_summary(run_dir, cfg, parts, progress, winning_score)
 
 
 def _write_summary(
