@@ -227,6 +227,19 @@ def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_p
         train(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored", budget={"max_episodes": 2})
 
 
+def test_resume_with_a_buffer_from_another_save_is_explained(tiny_cfg, tmp_path):
+    import shutil
+
+    from torchrl_novelty.checkpoint import CheckpointError
+
+    train(tiny_cfg("budget.max_episodes=1"), tmp_path / "one")
+    train(tiny_cfg("budget.max_episodes=2"), tmp_path / "two")
+    shutil.rmtree(tmp_path / "one" / "buffer")
+    shutil.copytree(tmp_path / "two" / "buffer", tmp_path / "one" / "buffer")  # as a save killed after buffer/
+    with pytest.raises(CheckpointError, match="a save was cut off between the two"):
+        train(tiny_cfg(f"resume={tmp_path / 'one'}"), tmp_path / "ignored", budget={"max_episodes": 3})
+
+
 def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
     first = train(tiny_cfg("budget.max_episodes=2", "resume=auto"), tmp_path)
     assert first["episodes"] == 2

@@ -227,6 +227,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     Raises:
         ConfigError: a config value is invalid (before anything is built).
         NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
+        CheckpointError: on resume, ``last.pt`` does not fit the config, or ``buffer/`` does not fit ``last.pt``.
     """
     checkpoint = None
     resume = cfg.get("resume")
@@ -271,6 +272,11 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
                 f"(written by another version?): {str(err).strip().splitlines()[0]}"
             ) from None
         parts.buffer.loads(str(run_dir / "buffer"))
+        if parts.buffer.write_count != progress.frames:  # buffer/ is written first, then last.pt
+            raise CheckpointError(
+                f"{run_dir / 'buffer'} holds {parts.buffer.write_count} frames, {run_dir / 'last.pt'} is at frame "
+                f"{progress.frames}: a save was cut off between the two; this run cannot continue exactly"
+            )
         torch.set_rng_state(checkpoint["rng"]["torch"])
         random.setstate(checkpoint["rng"]["python"])
     metrics = MetricsWriter(run_dir, cfg.logger.backend, f"{cfg.env.name}_{cfg.reward.mode}",
