@@ -6,7 +6,7 @@ detector when not the autoencoder; ``--tag`` names runs with extra overrides). R
 skipped and interrupted ones resumed, so the results accumulate across sessions. ``budget.*``
 overrides apply to resumed runs too, and a run its budget stopped continues when they leave it
 more (``budget.max_frames=400000`` carries on the runs a 150k-frame cap stopped, as if they had
-been started with 400k). Such a run with no buffer left to resume from (``last.pt`` and ``buffer/`` are
+been started with 400k). Such a run with no buffer left to resume from (``last.pt`` and ``buffer-*/`` are
 not committed) starts afresh, its old files deleted, only with ``--rerun-capped``. ``--jobs`` runs go in
 parallel (one torch thread each). SIGTERM or Ctrl-C (or ``--stop-after`` minutes) starts no more runs and
 passes SIGTERM on to the runs in flight, which save a resumable checkpoint; a run not started keeps its files.
@@ -40,6 +40,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from torchrl_novelty.checkpoint import buffer_dirs
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
 from torchrl_novelty.report import write_report
 from torchrl_novelty.signals import StopRequest
@@ -110,7 +111,7 @@ def _seeds(text: str) -> list[int]:
 def _status(run_dir: Path, budget: list[str]) -> str:
     """``new``, ``resumable`` (interrupted, or stopped by a budget that ``budget`` raises), ``capped`` (stopped
     by a budget that ``budget`` raises, with nothing left to resume from) or ``done``."""
-    resumable = (run_dir / "last.pt").is_file() and (run_dir / "buffer").is_dir()
+    resumable = (run_dir / "last.pt").is_file() and bool(buffer_dirs(run_dir))
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
     if summary is not None and summary["stop_reason"] != StopReason.INTERRUPTED:
@@ -134,7 +135,7 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
     if status == "capped" and not rerun_capped:
-        return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer/ to resume "
+        return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer to resume "
                 "from; --rerun-capped starts it afresh under the budget given")
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]

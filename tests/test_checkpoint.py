@@ -1,7 +1,11 @@
 import pytest
 import torch
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, save_checkpoint
+import torchrl_novelty.checkpoint as checkpoint_module
+from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, buffer_dirs, find_checkpoint, load_checkpoint,
+                                        save_checkpoint, save_resumable)
 
 
 def test_round_trip_with_weights_only(tmp_path):
@@ -32,3 +36,46 @@ def test_missing_file_and_run_dir_lookup(tmp_path):
     assert find_checkpoint(tmp_path).name == "last.pt"
     save_checkpoint(tmp_path / "winner.pt", {})
     assert find_checkpoint(tmp_path).name == "winner.pt"
+
+
+def _buffer(frames: int) -> TensorDictReplayBuffer:
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+    if frames:
+        buffer.extend(TensorDict({"x": torch.arange(frames)}, [frames]))
+    return buffer
+
+
+def _resumed_buffer(run_dir) -> TensorDictReplayBuffer:
+    buffer = _buffer(0)
+    buffer.loads(str(buffer_dir(run_dir, load_checkpoint(run_dir / "last.pt"))))
+    return buffer
+
+
+def test_a_save_cut_off_before_last_pt_leaves_the_previous_pair(tmp_path, monkeypatch):
+    save_resumable(tmp_path, {"frames": 3}, _buffer(3))
+
+    def killed_while_writing(path, payload):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(checkpoint_module, "save_checkpoint", killed_while_writing)
+    with pytest.raises(KeyboardInterrupt):
+        save_resumable(tmp_path, {"frames": 5}, _buffer(5))  # its buffer is on disk, its last.pt is not
+    assert len(buffer_dirs(tmp_path)) == 2
+    assert load_checkpoint(tmp_path / "last.pt")["frames"] == 3 and _resumed_buffer(tmp_path).write_count == 3
+    monkeypatch.undo()
+    save_resumable(tmp_path, {"frames": 5}, _buffer(5))
+    assert [path.name for path in buffer_dirs(tmp_path)] == [load_checkpoint(tmp_path / "last.pt")["buffer"]]
+    assert _resumed_buffer(tmp_path).write_count == 5
+
+
+def test_a_save_without_a_buffer_removes_the_old_ones(tmp_path):
+    save_resumable(tmp_path, {}, _buffer(3))
+    save_resumable(tmp_path, {}, None)
+    assert buffer_dirs(tmp_path) == [] and buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) is None
+
+
+def test_a_checkpoint_from_before_buffers_were_named_resumes_with_buffer_dir(tmp_path):
+    save_checkpoint(tmp_path / "last.pt", {"kind": "training"})
+    assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) is None
+    (tmp_path / "buffer").mkdir()
+    assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) == tmp_path / "buffer"

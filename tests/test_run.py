@@ -7,6 +7,7 @@ import sys
 import time
 
 from conftest import ROOT, TINY, run_app
+from torchrl_novelty.checkpoint import buffer_dirs
 
 FAST = ["env=cartpole", *TINY]
 
@@ -49,7 +50,7 @@ def test_sigterm_checkpoints_and_resume_matches_an_uninterrupted_run(tmp_path):
     assert proc.returncode == 0, stderr
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["stop_reason"] == "interrupted" and summary["episodes"] < 12
-    assert (run_dir / "buffer").is_dir()
+    assert len(buffer_dirs(run_dir)) == 1
     result = run_app(f"resume={run_dir}", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert json.loads((run_dir / "summary.json").read_text())["episodes"] == 12
@@ -60,7 +61,7 @@ def test_a_run_its_budget_stopped_continues_under_a_larger_one_as_if_started_wit
     assert run_app(*FAST, "budget.max_episodes=8", f"hydra.run.dir={tmp_path / 'whole'}", cwd=tmp_path).returncode == 0
     run_dir = tmp_path / "short"
     assert run_app(*FAST, "budget.max_episodes=4", f"hydra.run.dir={run_dir}", cwd=tmp_path).returncode == 0
-    assert (run_dir / "buffer").is_dir()  # kept: the budget, not a win, stopped it
+    assert len(buffer_dirs(run_dir)) == 1  # kept: the budget, not a win, stopped it
     result = run_app(f"resume={run_dir}", "budget.max_episodes=8", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     summary = json.loads((run_dir / "summary.json").read_text())

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from conftest import TINY, make_config
-from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.checkpoint import buffer_dirs, load_checkpoint
 from torchrl_novelty.config import ConfigError
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.evaluate import evaluate
@@ -31,7 +31,7 @@ def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
     assert list((tmp_path / "logs").rglob("*.csv"))  # the TorchRL CSV logger
     last = load_checkpoint(tmp_path / "last.pt")
     assert last["kind"] == "training" and last["progress"]["episode"] == 3
-    assert (tmp_path / "buffer").is_dir()  # stopped by its budget: it can continue under a larger one
+    assert [path.name for path in buffer_dirs(tmp_path)] == [last["buffer"]]  # stopped by its budget: it can continue
 
 
 def test_training_starts_once_the_buffer_holds_a_batch(tiny_cfg, tmp_path):
@@ -234,10 +234,22 @@ def test_resume_with_a_buffer_from_another_save_is_explained(tiny_cfg, tmp_path)
 
     train(tiny_cfg("budget.max_episodes=1"), tmp_path / "one")
     train(tiny_cfg("budget.max_episodes=2"), tmp_path / "two")
-    shutil.rmtree(tmp_path / "one" / "buffer")
-    shutil.copytree(tmp_path / "two" / "buffer", tmp_path / "one" / "buffer")  # as a save killed after buffer/
-    with pytest.raises(CheckpointError, match="a save was cut off between the two"):
+    [one], [two] = buffer_dirs(tmp_path / "one"), buffer_dirs(tmp_path / "two")
+    shutil.rmtree(one)
+    shutil.copytree(two, one)  # as a buffer/ and a last.pt of two saves (possible before saves were paired)
+    with pytest.raises(CheckpointError, match="they come from two different saves"):
         train(tiny_cfg(f"resume={tmp_path / 'one'}"), tmp_path / "ignored", budget={"max_episodes": 3})
+
+
+def test_a_buffer_left_by_a_cut_off_save_is_ignored_and_removed(tiny_cfg, tmp_path):
+    import shutil
+
+    train(tiny_cfg("budget.max_episodes=1"), tmp_path / "one")
+    train(tiny_cfg("budget.max_episodes=2"), tmp_path / "two")
+    shutil.copytree(buffer_dirs(tmp_path / "two")[0], tmp_path / "one" / "buffer-cut")  # its last.pt never came
+    train(tiny_cfg(f"resume={tmp_path / 'one'}"), tmp_path / "ignored", budget={"max_episodes": 2})
+    assert (tmp_path / "one" / "metrics.csv").read_text() == (tmp_path / "two" / "metrics.csv").read_text()
+    assert [path.name for path in buffer_dirs(tmp_path / "one")] == [load_checkpoint(tmp_path / "one" / "last.pt")["buffer"]]
 
 
 def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
@@ -295,13 +307,13 @@ def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run
             train(tiny_cfg("budget.max_episodes=50"), tmp_path)
     finally:
         signal.signal(signal.SIGUSR2, previous)
-    assert seen_by_the_handler == ["interrupted", 1] and (tmp_path / "buffer").is_dir()
+    assert seen_by_the_handler == ["interrupted", 1] and len(buffer_dirs(tmp_path)) == 1
 
 
 def test_a_solved_run_keeps_no_replay_buffer(tmp_path):
     cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=5", *TINY)
     summary = train(cfg, tmp_path)
-    assert summary["solved"] and (tmp_path / "winner.pt").is_file() and not (tmp_path / "buffer").exists()
+    assert summary["solved"] and (tmp_path / "winner.pt").is_file() and buffer_dirs(tmp_path) == []
     again = train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=5", *TINY, f"resume={tmp_path}"),
                   tmp_path, budget={"max_episodes": 3000})
     assert again == summary  # a won run does not continue, whatever the budget

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
+from torchrl.data import ReplayBuffer
 
-__all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint"]
+__all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint",
+           "save_resumable", "buffer_dir", "buffer_dirs"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
@@ -63,3 +67,60 @@ def find_checkpoint(path: str | os.PathLike, names: tuple[str, ...] = ("winner.p
         if (path / name).is_file():
             return path / name
     raise FileNotFoundError(f"no {' or '.join(names)} in {path}")
+
+
+def save_resumable(run_dir: str | os.PathLike, payload: dict[str, Any], buffer: ReplayBuffer | None) -> Path:
+    """Writes ``run_dir/last.pt`` and the replay buffer it resumes with, as one step.
+
+    The buffer is dumped to a new ``buffer-*/`` directory first; ``last.pt``, renamed into
+    place, names it; only then are the other buffer directories removed. A save cut off
+    anywhere leaves either the previous ``last.pt`` with its buffer or the new pair.
+
+    Args:
+        run_dir: the run's directory.
+        payload: what :func:`save_checkpoint` stores; the buffer directory's name is added as ``"buffer"``.
+        buffer: the replay buffer to keep, or ``None`` (a solved run keeps none).
+
+    Returns:
+        the path of ``last.pt``.
+
+    Example:
+        >>> import tempfile, torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+        >>> _ = buffer.extend(TensorDict({"x": torch.arange(3)}, [3]))
+        >>> run_dir = tempfile.mkdtemp()
+        >>> last = save_resumable(run_dir, {"kind": "training"}, buffer)
+        >>> [path.name for path in buffer_dirs(run_dir)] == [load_checkpoint(last)["buffer"]]
+        True
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    name = None
+    if buffer is not None:
+        directory = Path(tempfile.mkdtemp(prefix="buffer-", dir=run_dir))
+        buffer.dumps(str(directory))
+        name = directory.name
+    last = save_checkpoint(run_dir / "last.pt", {**payload, "buffer": name})
+    for stale in buffer_dirs(run_dir):
+        if stale.name != name:
+            shutil.rmtree(stale, ignore_errors=True)
+    return last
+
+
+def buffer_dir(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> Path | None:
+    """The replay buffer directory that ``checkpoint`` (read from ``run_dir/last.pt``) resumes with.
+
+    ``None`` when it kept none, or when that directory is gone. Checkpoints written before
+    buffer directories were named resume with ``buffer/``.
+    """
+    name = checkpoint.get("buffer", "buffer")
+    if name is None or not (Path(run_dir) / name).is_dir():
+        return None
+    return Path(run_dir) / name
+
+
+def buffer_dirs(run_dir: str | os.PathLike) -> list[Path]:
+    """Every replay buffer directory in ``run_dir``: the one ``last.pt`` names, and any a cut-off save left."""
+    return sorted(path for path in Path(run_dir).glob("buffer*") if path.is_dir())

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import logging
 import random
-import shutil
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
@@ -27,7 +26,7 @@ from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_novelty.checkpoint import CheckpointError, buffer_dir, load_checkpoint, save_checkpoint, save_resumable
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
@@ -191,7 +190,7 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
     return saved, checkpoint
 
 
-def _check_continuable(run_dir: Path, progress: Progress) -> None:
+def _check_continuable(run_dir: Path, progress: Progress, checkpoint: dict) -> None:
     """A run stopped by its budget continues only from an episode's end, with its replay buffer."""
     if progress.frames != progress.episode_end_frame:
         raise ConfigError(
@@ -199,7 +198,7 @@ def _check_continuable(run_dir: Path, progress: Progress) -> None:
             f"{progress.frames - progress.episode_end_frame} frames into episode {progress.episode + 1}; "
             "only a run stopped at an episode's end continues under a larger budget"
         )
-    if not (run_dir / "buffer").is_dir():
+    if buffer_dir(run_dir, checkpoint) is None:
         raise ConfigError(f"resume: {run_dir} kept no replay buffer (written by an older version?); "
                           "it cannot continue under a larger budget")
 
@@ -208,7 +207,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
 
     ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
-    ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer/`` (unless
+    ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer-*/`` (unless
     solved), logger files under ``logs/`` and a one-line ``summary.json``. With
     ``cfg.resume=<run dir>`` the run continues there from its ``last.pt``, with the
     config it was started with; ``cfg.resume=auto`` does so from ``run_dir`` itself
@@ -227,7 +226,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     Raises:
         ConfigError: a config value is invalid (before anything is built).
         NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
-        CheckpointError: on resume, ``last.pt`` does not fit the config, or ``buffer/`` does not fit ``last.pt``.
+        CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it.
     """
     checkpoint = None
     resume = cfg.get("resume")
@@ -247,7 +246,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
             return json.loads((run_dir / "summary.json").read_text())
-        _check_continuable(run_dir, progress)
+        _check_continuable(run_dir, progress, checkpoint)
         log.info("continuing %s past its %s stop (episode %d, frame %d)", run_dir, progress.stop_reason,
                  progress.episode, progress.frames)
     elif checkpoint and not budget_left(cfg.budget, progress.episode, progress.frames):
@@ -271,11 +270,14 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
                 f"{run_dir / 'last.pt'} does not fit the model its config builds "
                 f"(written by another version?): {str(err).strip().splitlines()[0]}"
             ) from None
-        parts.buffer.loads(str(run_dir / "buffer"))
-        if parts.buffer.write_count != progress.frames:  # buffer/ is written first, then last.pt
+        saved_buffer = buffer_dir(run_dir, checkpoint)
+        if saved_buffer is None:
+            raise CheckpointError(f"resume: {run_dir / 'last.pt'} names no replay buffer directory found in {run_dir}")
+        parts.buffer.loads(str(saved_buffer))
+        if parts.buffer.write_count != progress.frames:  # possible with a buffer/ from before saves were paired
             raise CheckpointError(
-                f"{run_dir / 'buffer'} holds {parts.buffer.write_count} frames, {run_dir / 'last.pt'} is at frame "
-                f"{progress.frames}: a save was cut off between the two; this run cannot continue exactly"
+                f"{saved_buffer} holds {parts.buffer.write_count} frames, {run_dir / 'last.pt'} is at frame "
+                f"{progress.frames}: they come from two different saves; this run cannot continue exactly"
             )
         torch.set_rng_state(checkpoint["rng"]["torch"])
         random.setstate(checkpoint["rng"]["python"])
@@ -298,15 +300,11 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
 
     def save_last(with_buffer: bool = True) -> None:
         progress.wall_time = wall_before + time.perf_counter() - start
-        if with_buffer:
-            parts.buffer.dumps(str(run_dir / "buffer"))
-        else:
-            shutil.rmtree(run_dir / "buffer", ignore_errors=True)
-        save_checkpoint(run_dir / "last.pt", {
+        save_resumable(run_dir, {
             "kind": "training", "config": config_yaml, "progress": asdict(progress),
             "state": components_state(parts),
             "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
-        })
+        }, parts.buffer if with_buffer else None)
 
     bar = tqdm(total=cfg.budget.max_episodes, initial=progress.episode, unit="ep",
                disable=not cfg.logger.progress, dynamic_ncols=True)
