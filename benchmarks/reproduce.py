@@ -10,7 +10,8 @@ been started with 400k). Such a run with no buffer left to resume from (``last.p
 not committed) starts afresh, its old files deleted, only with ``--rerun-capped``. ``--jobs`` runs go in
 parallel (one torch thread each). SIGTERM or Ctrl-C (or ``--stop-after`` minutes) starts no more runs and
 passes SIGTERM on to the runs in flight, which save a resumable checkpoint; a run not started keeps its files.
-At the end (and with ``--report-only``) the report is rebuilt from every run dir found.
+At the end (and with ``--report-only``) the report is rebuilt from every run dir found, with its learning
+curves, as ``python -m torchrl_novelty.report`` does (the command is in the report).
 
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
@@ -48,6 +49,7 @@ from torchrl_novelty.signals import StopRequest
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"
 TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
+FIGURES = ROOT / "benchmarks" / "results" / "figures"
 
 #: Seconds between the main thread's looks at a stop request or the ``--stop-after`` deadline.
 POLL_S = 5.0
@@ -204,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt as error:  # a second Ctrl-C (from a terminal the runs got it too: no checkpoints)
             log.error("%s; the report is not rewritten", error)
             return 130
-    write_report([RUNS], TABLES, evaluate_episodes=args.evaluate)
+    write_report([RUNS], TABLES, evaluate_episodes=args.evaluate, curves=FIGURES)
     log.info("wrote %s", TABLES.relative_to(ROOT))
     return 0
 

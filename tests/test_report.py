@@ -54,6 +54,14 @@ def test_a_frame_cap_does_not_split_a_group_and_shows_in_the_budget_column(tmp_p
     assert "| – | 2000 ep; 2000 ep, 100k frames | 1/2 = 50%" in _row(write_report([tmp_path], None))
 
 
+def test_paths_under_the_working_directory_are_shown_relative_to_it(tmp_path, monkeypatch):
+    write_run(tmp_path / "runs", "d", {"seed": 3}, run_summary(False, 5, 500, stop="interrupted"))
+    monkeypatch.chdir(tmp_path)
+    text = write_report([tmp_path / "runs"], None, evaluate_episodes=100, curves=tmp_path / "figures")
+    assert "Regenerate: `python -m torchrl_novelty.report runs --evaluate 100 --curves figures`" in text
+    assert "- `runs/d`: interrupted" in text
+
+
 def test_curves_draws_one_figure_per_env_and_links_it(tmp_path):
     runs, figures = tmp_path / "runs", tmp_path / "figures"
     for name, env, seed, solved in [("a", "MountainCar-v0", 0, True), ("b", "MountainCar-v0", 1, False),

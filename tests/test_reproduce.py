@@ -87,6 +87,13 @@ def test_a_finished_run_is_skipped(reproduce, tmp_path):
     assert reproduce.started == []
 
 
+def test_the_report_gets_the_greedy_episodes_and_the_curves(reproduce, monkeypatch):
+    calls = []
+    monkeypatch.setattr(reproduce, "write_report", lambda *args, **kwargs: calls.append((args, kwargs)))
+    assert reproduce.main(["--report-only", "--evaluate", "7"]) == 0
+    assert calls == [(([reproduce.RUNS], reproduce.TABLES), {"evaluate_episodes": 7, "curves": reproduce.FIGURES})]
+
+
 def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
     with pytest.raises(SystemExit):
         reproduce.main(["--env", "acrobot", "--seeds", "0", "agent.lr=1e-3"])

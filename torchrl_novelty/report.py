@@ -155,6 +155,14 @@ def _write_curves(groups: dict[GroupKey, list[RunRecord]], curves: Path,
     return lines
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when it lies under it (the report is committed), else as is."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0,
                  curves: Path | None = None, title: str = TITLE) -> str:
     """Builds the markdown report of the runs under ``roots``; writes it to ``out`` if given.
@@ -182,9 +190,9 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "averages) and how many winners average above the threshold. Beside the paper's rate: beaten",
         "(below our interval), matched (inside it) or short (above it).",
         "",
-        f"Regenerate: `python -m torchrl_novelty.report {' '.join(str(r) for r in roots)}"
+        f"Regenerate: `python -m torchrl_novelty.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
-        f"{f' --curves {curves}' if curves is not None else ''}`",
+        f"{f' --curves {_shown(curves)}' if curves is not None else ''}`",
         "",
         "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | score (ours) "
         "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
@@ -201,7 +209,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         lines += ["", "Runs not finished (running, interrupted or died; not counted above):", ""]
         for record in unfinished:
             state = record.summary["stop_reason"] if record.summary else "no summary.json: running or died"
-            lines.append(f"- `{record.path}`: {state}")
+            lines.append(f"- `{_shown(record.path)}`: {state}")
     text = "\n".join(lines) + "\n"
     if out is not None:
         Path(out).write_text(text)
