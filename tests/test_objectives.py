@@ -21,7 +21,7 @@ from torchrl.objectives import SoftUpdate
 
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.modules import HEAD_KEYS, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate, NoveltyLoss
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
 
 Q_EXT = [[1.0, 2.0], [3.0, 0.0]]  # Q(s0, .), Q(s1, .)
 Q_INT = [[0.0, 6.0], [0.0, 4.0]]
@@ -202,24 +202,6 @@ def test_targets_follow_the_target_params_through_a_load_a_cast_and_a_deepcopy()
     out = loss_fn(batch)  # y0 = 1 + 0.9 * 2 = 2.8, y1 = -1
     assert out["loss"].dtype == torch.float64
     torch.testing.assert_close(out["loss"], torch.tensor(((0.0 - 2.8) ** 2 + (5.0 + 1.0) ** 2) / 2, dtype=torch.float64))
-
-
-def test_foreach_soft_update_matches_torchrls_soft_update_on_every_parameter():
-    torch.manual_seed(0)
-    actor = DuelingQValueActor(DuelingQNetwork(3, 2, hidden=(8, 4), num_heads=2), Categorical(2))
-    losses = [DualRewardDQNLoss(copy.deepcopy(actor), "dual", action_space="categorical") for _ in range(2)]
-    updaters = [SoftUpdate(losses[0], tau=0.1), ForeachSoftUpdate(losses[1], tau=0.1)]
-    for step in range(3):
-        for loss_fn, updater in zip(losses, updaters):
-            with torch.no_grad():  # the same optimiser-like change to both online networks
-                loss_fn.value_network_params.apply(lambda p: p.add_(0.5 * (step + 1)))
-            updater.step()
-    reference, ours = (loss_fn.target_value_network_params for loss_fn in losses)
-    assert reference.keys(True, True) and set(reference.keys(True, True)) == set(ours.keys(True, True))
-    for key in reference.keys(True, True):
-        torch.testing.assert_close(ours.get(key), reference.get(key), rtol=0, atol=0)
-    assert not torch.equal(ours["module", "heads", "1", "value", "bias"],
-                           losses[1].value_network_params["module", "heads", "1", "value", "bias"])
 
 
 def test_gradients_reach_the_online_network_only():

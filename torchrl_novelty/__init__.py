@@ -6,7 +6,8 @@ Reference implementation of Kubovčik, Dirgová Luptáková and Pospíchal,
 
 from torchrl_novelty.detectors import AutoEncoder, NoveltyDetector
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate, NoveltyLoss
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.target_updates import ForeachSoftUpdate
 from torchrl_novelty.transforms import NoveltyReward
 
 __all__ = [

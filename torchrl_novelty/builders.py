@@ -20,8 +20,9 @@ from torchrl_novelty.detectors import (
 )
 from torchrl_novelty.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate, NoveltyLoss
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
 from torchrl_novelty.precision import bf16_large_linears
+from torchrl_novelty.target_updates import ForeachSoftUpdate
 from torchrl_novelty.transforms import NoveltyReward
 
 __all__ = ["Components", "build", "components_state", "load_components_state", "make_actor", "make_detector"]

@@ -10,13 +10,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey, unravel_key
-from torchrl.objectives import LossModule, SoftUpdate
+from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
 from torchrl_novelty.detectors import NoveltyDetector
 from torchrl_novelty.modules import HEAD_KEYS
 
-__all__ = ["DualRewardDQNLoss", "ForeachSoftUpdate", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
+__all__ = ["DualRewardDQNLoss", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
 
 #: Which rewards the Q-network learns from (see :class:`DualRewardDQNLoss`).
 REWARD_MODES = ("extrinsic", "intrinsic", "sum", "dual")
@@ -382,44 +382,3 @@ class NoveltyLoss(LossModule):
                 f"{sorted(map(str, tensordict.keys(True, True)))}"
             )
         return TensorDict(loss_novelty=self.detector.loss(obs))
-
-
-class ForeachSoftUpdate(SoftUpdate):
-    """TorchRL's :class:`~torchrl.objectives.SoftUpdate` done in one fused call per step.
-
-    Same rule, ``target <- target + tau * (source - target)`` for every target
-    parameter, the same state and the same checks at construction. ``SoftUpdate``
-    walks its parameter tensordicts in Python at every step; with one step per env
-    frame that costs several times the arithmetic. This one keeps flat lists of
-    the source and target tensors and calls ``torch._foreach_lerp_`` once.
-
-    Args:
-        loss_module: a loss with target parameters (e.g. :class:`DualRewardDQNLoss`).
-        tau: the Polyak weight of the source.
-
-    Examples:
-        >>> import torch
-        >>> from torchrl.data import Categorical
-        >>> from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
-        >>> from torchrl_novelty.objectives import DualRewardDQNLoss, ForeachSoftUpdate
-        >>> loss = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(4, 2), Categorical(2)), "intrinsic")
-        >>> updater = ForeachSoftUpdate(loss, tau=0.5)
-        >>> with torch.no_grad():
-        ...     _ = loss.value_network_params.apply(lambda p: p.add_(1.0))
-        >>> updater.step()
-        >>> source = loss.value_network_params["module", "trunk", "0", "bias"]
-        >>> target = loss.target_value_network_params["module", "trunk", "0", "bias"]
-        >>> torch.allclose(target, source - 0.5)
-        True
-    """
-
-    def __init__(self, loss_module: LossModule, *, tau: float) -> None:
-        super().__init__(loss_module, tau=tau)
-        keys = list(self._sources.keys(True, True))
-        self._source_tensors = [self._sources.get(key).data for key in keys]
-        self._target_tensors = [self._targets.get(("target_" + key[0], *key[1:])).data for key in keys]
-
-    @torch.no_grad()
-    def step(self) -> None:
-        """Moves every target parameter ``tau`` of the way to its source."""
-        torch._foreach_lerp_(self._target_tensors, self._source_tensors, 1 - self.eps)  # SoftUpdate's weight
