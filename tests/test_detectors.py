@@ -183,3 +183,10 @@ def test_normalized_observations_standardise_with_the_training_batches():
     detector.novelty(obs)
     assert detector.stats.count == before  # scoring does not move the statistics
     torch.testing.assert_close(detector.novelty(obs), inner.novelty(detector.normalize(obs)))
+
+
+def test_a_rejected_batch_does_not_move_the_normalising_statistics():
+    detector = NormalizedObservations(AutoEncoder(2))
+    with pytest.raises(ValueError, match="expects observations with 2 features in the last dim; got shape \\(4, 4\\)"):
+        detector.loss(torch.randn(4, 4))
+    assert int(detector.stats.count) == 0

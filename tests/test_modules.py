@@ -110,6 +110,20 @@ def test_actor_rejects_negative_beta():
         DuelingQValueActor(DuelingQNetwork(4, 2, num_heads=2), Categorical(2), beta=-1)
 
 
+def test_actor_rejects_a_network_with_another_action_count():
+    with pytest.raises(ValueError, match="the network has 5 actions, the action spec 2; build it with n_actions=2"):
+        DuelingQValueActor(DuelingQNetwork(4, 5), Categorical(2))
+
+
+def test_setting_beta_changes_how_the_actor_combines_the_heads():
+    actor = DuelingQValueActor(DuelingQNetwork(4, 3, num_heads=2), Categorical(3), beta=0.1)
+    actor.beta = 5.0
+    td = actor(TensorDict(observation=torch.randn(7, 4), batch_size=[7]))
+    torch.testing.assert_close(td["action_value"], td["action_value_extrinsic"] + 5.0 * td["action_value_intrinsic"])
+    with pytest.raises(ValueError, match="beta must be >= 0; got -2"):
+        actor.beta = -2
+
+
 # --- BoltzmannExploration -------------------------------------------------------------------
 
 

@@ -271,6 +271,21 @@ def test_dual_mode_needs_a_two_head_network():
         DualRewardDQNLoss(actor, "dual")
 
 
+def test_dual_mode_takes_beta_from_the_actor_and_refuses_another():
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, num_heads=2), Categorical(2), beta=0.1)
+    assert DualRewardDQNLoss(actor, "dual").beta == 0.1
+    with pytest.raises(ValueError, match="beta=1.0 differs from the value network's beta=0.1"):
+        DualRewardDQNLoss(actor, "dual", beta=1.0)
+
+
+@pytest.mark.parametrize("key", [("next", "reward"), ("next", "intrinsic_reward"), ("next", "terminated")])
+def test_a_reward_or_terminated_without_the_trailing_dim_is_refused(key):
+    batch = _batch()
+    batch.set(key, batch.get(key).squeeze(-1))  # [2] would broadcast into a [2, 2] target
+    with pytest.raises(ValueError, match=f"has shape \\(2,\\); expected \\(2, 1\\)"):
+        _loss("sum", Q_EXT)(batch)
+
+
 def test_missing_intrinsic_reward_names_the_key():
     batch = _batch()
     del batch["next", "intrinsic_reward"]

@@ -222,6 +222,23 @@ def test_first_error_gives_a_finite_zero_reward():
     assert t.intrinsic_reward(torch.tensor([[5.0]])).item() == 0.0
 
 
+def test_an_empty_batch_leaves_the_stats_and_later_rewards_finite():
+    t = NoveltyReward(FixedNovelty())
+    t.intrinsic_reward(torch.tensor([[1.0], [3.0]]))
+    assert t.intrinsic_reward(torch.empty(0, 1)).shape == (0, 1)
+    assert int(t.count) == 2 and t.mean.item() == 2.0
+    assert t.intrinsic_reward(torch.tensor([[4.0]])).isfinite().all()
+
+
+def test_a_cast_reaches_the_detector_and_leaves_the_stats_float64():
+    torch.manual_seed(0)
+    t = NoveltyReward(AutoEncoder(3)).to(torch.bfloat16)
+    assert next(t.detector.parameters()).dtype == torch.bfloat16
+    for _ in range(300):  # a bf16 count would stop at 256
+        t.intrinsic_reward(torch.randn(1, 3))
+    assert t.stats.mean.dtype == torch.float64 and int(t.count) == 300
+
+
 def test_frozen_stats_stay_put_and_unfreeze_resumes():
     env = _make_env()
     env.rollout(5)

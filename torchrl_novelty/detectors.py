@@ -294,5 +294,7 @@ class NormalizedObservations(NoveltyDetector):
         return self.detector.novelty(self.normalize(obs))
 
     def loss(self, obs: torch.Tensor) -> torch.Tensor:
-        self.stats.update(obs.detach().reshape(-1, self.n_features))
+        self._check_features(obs)  # before the update: a rejected batch must not move the statistics
+        if obs.numel():
+            self.stats.update(obs.detach().reshape(-1, self.n_features))
         return self.detector.loss(self.normalize(obs))

@@ -94,6 +94,7 @@ class DuelingQNetwork(nn.Module):
             layers += [nn.Linear(n_in, n_out), nn.ELU()]
         self.trunk = nn.Sequential(*layers)
         self.heads = nn.ModuleList(_DuelingHead(hidden[-1], n_actions) for _ in range(num_heads))
+        self.n_actions = n_actions
         self.num_heads = num_heads
         for module in self.trunk.modules():
             if isinstance(module, nn.Linear):
@@ -109,6 +110,12 @@ class DuelingQNetwork(nn.Module):
         if self.num_heads == 1:
             return self.heads[0](features)
         return tuple(head(features) for head in self.heads)
+
+
+def _check_beta(beta: float) -> float:
+    if not beta >= 0:
+        raise ValueError(f"beta must be >= 0; got {beta!r}")
+    return float(beta)
 
 
 class _CombineHeads(nn.Module):
@@ -160,8 +167,13 @@ class DuelingQValueActor(TensorDictSequential):
         action_spec = _discrete_action_spec(action_spec, action_key)
         n_actions = action_spec.space.n
         num_heads = getattr(network, "num_heads", 1)
-        if not beta >= 0:
-            raise ValueError(f"beta must be >= 0; got {beta!r}")
+        network_actions = getattr(network, "n_actions", n_actions)
+        if network_actions != n_actions:
+            raise ValueError(
+                f"the network has {network_actions} actions, the action spec {n_actions}; "
+                f"build it with n_actions={n_actions}"
+            )
+        _check_beta(beta)
         if num_heads == 2:
             modules = [
                 TensorDictModule(network, in_keys=list(in_keys), out_keys=list(HEAD_KEYS)),
@@ -183,7 +195,18 @@ class DuelingQValueActor(TensorDictSequential):
         self.action_space = "one-hot" if isinstance(action_spec, OneHot) else "categorical"
         self.n_actions = n_actions
         self.num_heads = num_heads
-        self.beta = beta
+        self._beta = float(beta)
+
+    @property
+    def beta(self) -> float:
+        """Weight of the intrinsic head in ``action_value`` (two-head networks); settable."""
+        return self._beta
+
+    @beta.setter
+    def beta(self, value: float) -> None:
+        self._beta = _check_beta(value)
+        if self.num_heads == 2:
+            self.module[1].module.beta = self._beta
 
     @property
     def q_network(self) -> TensorDictModule:

@@ -67,7 +67,10 @@ class DualRewardDQNLoss(LossModule):
     Keyword Args:
         gamma: discount of the extrinsic (or only) head, in ``(0, 1]``.
         gamma_intrinsic: discount of the intrinsic head (``intrinsic`` and ``dual`` modes).
-        beta: weight of the intrinsic reward (``sum``) or head (``dual``), ``>= 0``.
+        beta: weight of the intrinsic reward (``sum``) or head (``dual``), ``>= 0``; by
+            default ``value_network``'s ``beta`` (a :class:`~torchrl_novelty.modules.DuelingQValueActor`
+            acts on ``Q_ext + beta * Q_int``), else 1. In ``dual`` mode a value other than the
+            network's is refused: ``a*`` would weigh the heads unlike the actions taken.
         double_dqn: pick ``a*`` with the online network.
         loss_function: one of :data:`LOSS_FUNCTIONS` (the authors' code used ``"logcosh"``).
         huber_delta: ``smooth_l1`` only (other losses reject a value other than 1): the
@@ -147,7 +150,7 @@ class DualRewardDQNLoss(LossModule):
         *,
         gamma: float = 0.99,
         gamma_intrinsic: float = 0.99,
-        beta: float = 1.0,
+        beta: float | None = None,
         double_dqn: bool = False,
         loss_function: str = "smooth_l1",
         huber_delta: float = 1.0,
@@ -160,8 +163,16 @@ class DualRewardDQNLoss(LossModule):
             raise ValueError(
                 f"loss_function must be one of {', '.join(LOSS_FUNCTIONS)}; got {loss_function!r}"
             )
+        network_beta = getattr(value_network, "beta", None)
+        if beta is None:
+            beta = 1.0 if network_beta is None else network_beta
         if not beta >= 0:
             raise ValueError(f"beta must be >= 0; got {beta!r}")
+        if mode == "dual" and network_beta is not None and beta != network_beta:
+            raise ValueError(
+                f"beta={beta!r} differs from the value network's beta={network_beta!r}, which combines "
+                "the heads when acting; pass the same or leave beta out"
+            )
         if not huber_delta > 0:
             raise ValueError(f"huber_delta must be > 0; got {huber_delta!r}")
         if loss_function != "smooth_l1" and huber_delta != 1.0:
@@ -225,17 +236,20 @@ class DualRewardDQNLoss(LossModule):
     def in_keys(self) -> list[NestedKey]:
         keys = self.tensor_keys
         obs_keys = list(self.value_network.in_keys)
-        rewards = {
-            "extrinsic": [keys.reward],
-            "intrinsic": [keys.intrinsic_reward],
-        }.get(self.mode, [keys.reward, keys.intrinsic_reward])
         return [
             keys.action,
             *obs_keys,
             *[("next", k) for k in obs_keys],
-            *[("next", k) for k in rewards],
+            *[("next", k) for k in self._reward_keys()],
             ("next", keys.terminated),
         ]
+
+    def _reward_keys(self) -> list[NestedKey]:
+        keys = self.tensor_keys
+        return {
+            "extrinsic": [keys.reward],
+            "intrinsic": [keys.intrinsic_reward],
+        }.get(self.mode, [keys.reward, keys.intrinsic_reward])
 
     def _q_heads(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
         keys = self.tensor_keys
@@ -278,6 +292,16 @@ class DualRewardDQNLoss(LossModule):
         present = {unravel_key(key) for key in tensordict.keys(True, True)}
         return [key for key in self.in_keys if unravel_key(key) not in present]
 
+    def _check_shapes(self, next_td: TensorDictBase, expected: torch.Size) -> None:
+        # A [B] reward would broadcast against the [B, 1] Q-values into a [B, B] target, silently.
+        for key in (*self._reward_keys(), self.tensor_keys.terminated):
+            shape = next_td.get(key).shape
+            if shape != expected:
+                raise ValueError(
+                    f"DualRewardDQNLoss: ('next', {key!r}) has shape {tuple(shape)}; expected "
+                    f"{tuple(expected)}, the batch shape then 1, as TorchRL envs write it"
+                )
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Computes the loss on a batch of transitions sampled from a replay buffer."""
         missing = self._missing(tensordict)
@@ -289,6 +313,7 @@ class DualRewardDQNLoss(LossModule):
             self._take(q, tensordict.get(keys.action))
             for q in self._run(self.value_network, tensordict)
         ]
+        self._check_shapes(next_td, q_taken[0].shape)
         with torch.no_grad():
             target_heads = self._run(self.target_value_network, next_td)
             selector = self._run(self.value_network, next_td) if self.double_dqn else target_heads

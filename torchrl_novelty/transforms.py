@@ -123,6 +123,17 @@ class NoveltyReward(Transform):
         self.stats_window = stats_window
         self._frozen = False
 
+    def _apply(self, fn, recurse: bool = True) -> NoveltyReward:
+        # A cast (.to(torch.bfloat16), .half()) reaches the detector; the statistics stay float64
+        # (in bf16 their count would stop at 256) and only follow the device.
+        stats = self._modules.pop("stats")
+        try:
+            super()._apply(fn, recurse)
+        finally:
+            self._modules["stats"] = stats
+        stats.to(fn(torch.zeros((), dtype=torch.float64, device=stats.mean.device)).device)
+        return self
+
     @property
     def mean(self) -> torch.Tensor:
         """Running mean of the novelty errors seen so far."""
@@ -164,7 +175,7 @@ class NoveltyReward(Transform):
             the rewards, shape ``[*B, 1]``, in ``[0, max_reward]``.
         """
         err = self.detector.novelty(obs.to(self._detector_dtype()))
-        if not self._frozen:
+        if not self._frozen and err.numel():  # an empty batch would make the mean NaN for good
             if self.stats_window is not None:
                 self.stats.count.clamp_(max=self.stats_window)
             self.stats.update(err)
