@@ -141,6 +141,12 @@ def test_rnd_training_lowers_the_novelty_of_seen_states_only():
     assert rnd.novelty(unseen).mean() > 10 * rnd.novelty(seen).mean()
 
 
+@pytest.mark.parametrize("hidden", [(0,), (8, -1)])
+def test_rnd_rejects_a_hidden_size_below_one(hidden):
+    with pytest.raises(ValueError, match=f"each hidden size must be an integer >= 1; got {min(hidden)}"):
+        RandomNetworkDistillation(2, hidden=hidden)
+
+
 # --- SimHashCounts ------------------------------------------------------------------------
 
 

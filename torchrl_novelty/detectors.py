@@ -172,6 +172,8 @@ class RandomNetworkDistillation(NoveltyDetector):
         super().__init__()
         _check_positive_int("n_features", n_features)
         _check_positive_int("embedding_size", embedding_size)
+        for size in hidden:
+            _check_positive_int("each hidden size", size)
         self.n_features = n_features
         self.target = MLP(in_features=n_features, out_features=embedding_size, num_cells=list(hidden),
                           activation_class=nn.ELU).requires_grad_(False)
