@@ -16,13 +16,21 @@ import sys
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from torchrl_novelty.checkpoint import CheckpointError
-from torchrl_novelty.config import ConfigError
+from torchrl_novelty.config import ConfigError, StopReason
 from torchrl_novelty.train import NonFiniteError, train
 
 log = logging.getLogger("run")
+
+#: Exit status of a sweep ended by a stop request (Ctrl-C, SIGTERM), as a shell reports a SIGINT.
+INTERRUPTED_EXIT = 130
+
+
+class JobError(RuntimeError):
+    """One sweep job's error: Hydra records the job as failed and runs the others."""
 
 
 def budget_overrides(cfg: DictConfig) -> dict:
@@ -34,14 +42,27 @@ def budget_overrides(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
-    """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers."""
+    """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers.
+
+    A bad config or a diverged run is a one-line error: alone, the exit status 1; in a sweep
+    (``-m``), a failed job, and the sweep goes on with the others. A stop request (Ctrl-C,
+    SIGTERM) saves the run resumable and exits 0; in a serial sweep (Hydra's basic launcher, every
+    job in this process) it ends the sweep with :data:`INTERRUPTED_EXIT`, starting no further job.
+    """
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
+    sweep = HydraConfig.get().mode == RunMode.MULTIRUN
     try:
         summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg))
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)
+        if sweep:
+            raise JobError(str(err)) from None
         sys.exit(1)
     log.info("%s", summary)
+    serial = sweep and HydraConfig.get().launcher._target_.endswith(".BasicLauncher")
+    if serial and summary["stop_reason"] == StopReason.INTERRUPTED:
+        log.warning("stop request: ending the sweep; the same command with resume=auto and this hydra.sweep.dir continues it")
+        sys.exit(INTERRUPTED_EXIT)
     return -float(summary["episodes"] if summary["solved"] else cfg.budget.max_episodes + 1)
 
 

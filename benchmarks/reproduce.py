@@ -43,6 +43,7 @@ from omegaconf import OmegaConf
 
 from torchrl_novelty.checkpoint import buffer_dirs
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
+from torchrl_novelty.metrics import read_metrics
 from torchrl_novelty.report import write_report
 from torchrl_novelty.signals import StopRequest
 
@@ -110,9 +111,16 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _ends_an_episode(run_dir: Path, frames: int) -> bool:
+    """Whether ``frames`` is where an episode in ``run_dir/metrics.csv`` ended."""
+    rows = read_metrics(run_dir / "metrics.csv") if (run_dir / "metrics.csv").is_file() else []
+    return bool(rows) and int(rows[-1]["frames"]) == frames
+
+
 def _status(run_dir: Path, budget: list[str]) -> str:
     """``new``, ``resumable`` (interrupted, or stopped by a budget that ``budget`` raises), ``capped`` (stopped
-    by a budget that ``budget`` raises, with nothing left to resume from) or ``done``."""
+    by a budget that ``budget`` raises, with nothing to resume from or in the middle of an episode, where
+    ``train`` refuses to continue) or ``done``."""
     resumable = (run_dir / "last.pt").is_file() and bool(buffer_dirs(run_dir))
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
@@ -123,7 +131,7 @@ def _status(run_dir: Path, budget: list[str]) -> str:
                                  OmegaConf.from_dotlist(budget).budget)
         if not budget_left(limits, summary["episodes"], summary["frames"]):
             return "done"
-        return "resumable" if resumable else "capped"
+        return "resumable" if resumable and _ends_an_episode(run_dir, summary["frames"]) else "capped"
     return "resumable" if resumable else "new"
 
 
@@ -138,7 +146,7 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
         return f"{run_dir.relative_to(ROOT)}: already done"
     if status == "capped" and not rerun_capped:
         return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer to resume "
-                "from; --rerun-capped starts it afresh under the budget given")
+                "from, or in the middle of an episode; --rerun-capped starts it afresh under the budget given")
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:

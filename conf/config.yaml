@@ -54,8 +54,11 @@ logger:
 hydra:
   job:
     chdir: false
-  run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${reward.mode}_${timing.name}_seed${seed}
+    config:
+      override_dirname:  # a job's dir, without the keys that continue it: the same dir on a re-launch
+        exclude_keys: [resume, budget.max_episodes, budget.max_frames, logger.progress]
+  run:  # with microseconds: two runs started in the same second get two dirs
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${reward.mode}_${timing.name}_seed${seed}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

@@ -1,11 +1,15 @@
+import os
+import subprocess
+import sys
+
 import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 import torchrl_novelty.checkpoint as checkpoint_module
-from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, buffer_dirs, find_checkpoint, load_checkpoint,
-                                        save_checkpoint, save_resumable)
+from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, find_checkpoint,
+                                        load_checkpoint, run_dir_lock, save_checkpoint, save_resumable)
 
 
 def test_round_trip_with_weights_only(tmp_path):
@@ -79,3 +83,15 @@ def test_a_checkpoint_from_before_buffers_were_named_resumes_with_buffer_dir(tmp
     assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) is None
     (tmp_path / "buffer").mkdir()
     assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) == tmp_path / "buffer"
+
+
+def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):
+    with run_dir_lock(tmp_path):
+        assert (tmp_path / ".lock").read_text().strip() == str(os.getpid())
+        code = f"from torchrl_novelty.checkpoint import run_dir_lock\nwith run_dir_lock({str(tmp_path)!r}): pass"
+        other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert other.returncode == 1 and f"is in use by another run (pid {os.getpid()})" in other.stderr
+        with pytest.raises(RunDirInUse, match="give each run its own hydra.run.dir"), run_dir_lock(tmp_path):
+            pass
+    with run_dir_lock(tmp_path):  # released
+        pass

@@ -91,11 +91,22 @@ def test_any_override_reaches_the_components():
     ("env.id=Pendulum-v1", "env.id: 'Pendulum-v1' has a Box action space; DQN needs a Discrete one"),
     ("env.id=NoSuchEnv-v0", "env.id: gymnasium cannot make 'NoSuchEnv-v0'"),
     ("env.threshold=high", "env.threshold must be a number or null; got 'high'"),
+    ("seed=-1", r"seed must be an integer in \[0, 2\*\*32 - 1\]; got -1"),
+    ("seed=4294967296", r"seed must be an integer in \[0, 2\*\*32 - 1\]; got 4294967296"),
+    ("device=cuda:abc", r"device must be 'cpu' or 'cuda\[:N\]' with N below the \d+ CUDA device\(s\) this torch sees; "
+                        "got 'cuda:abc'"),
+    ("device=tpu", "device must be 'cpu' or 'cuda"),
 ])
 def test_bad_values_stop_with_one_line_naming_the_key(override, message):
     with pytest.raises(ConfigError, match=message) as err:
         validate(make_config(*override.split()))
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the refusal of a device this torch lacks")
+def test_cuda_without_a_gpu_is_refused_before_anything_is_built():
+    with pytest.raises(ConfigError, match="device must be 'cpu' or 'cuda\\[:N\\]' with N below the 0 CUDA device"):
+        validate(make_config("device=cuda"))
 
 
 def test_missing_env_id_for_the_generic_env_is_named():

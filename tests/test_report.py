@@ -34,6 +34,13 @@ def test_report_counts_success_and_lists_unfinished_runs(tmp_path):
     assert "| Acrobot-v1 | intrinsic | update | – | 2000 ep | 1/1 = 100%" in text
 
 
+def test_a_run_that_diverged_counts_as_not_solved(tmp_path):
+    write_run(tmp_path, "a", {"seed": 0}, run_summary(True, 100, 10_000, -100.0))
+    write_run(tmp_path, "b", {"seed": 1}, run_summary(False, 40, 8_000, stop="non_finite"))
+    text = write_report([tmp_path], None)
+    assert "1/2 = 50%" in _row(text) and "Runs not finished" not in text
+
+
 def test_report_command_rejects_a_missing_dir(tmp_path, capsys):
     assert main([str(tmp_path / "nope")]) == 1
     assert "not a directory" in capsys.readouterr().err

@@ -100,11 +100,12 @@ def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
     assert "give them a --tag" in capsys.readouterr().err
 
 
-def _stopped_by_its_cap(tmp_path, buffer=True):
+def _stopped_by_its_cap(tmp_path, buffer=True, last_episode_end=150000):
     run_dir = tmp_path / "runs" / "mountaincar-intrinsic-stored" / "seed2"
     run_dir.mkdir(parents=True)
     (run_dir / "config.yaml").write_text("budget:\n  max_episodes: 2000\n  max_frames: 150000\n")
     (run_dir / "summary.json").write_text(json.dumps({"stop_reason": "max_frames", "episodes": 750, "frames": 150000}))
+    (run_dir / "metrics.csv").write_text(f"episode,frames,score\n750,{last_episode_end},-200\n")
     (run_dir / "last.pt").write_bytes(b"")
     if buffer:
         (run_dir / "buffer").mkdir()
@@ -129,6 +130,16 @@ def test_a_run_its_cap_stopped_without_a_buffer_waits_for_rerun_capped(reproduce
     message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
     assert "--rerun-capped starts it afresh" in message
     assert reproduce.started == [] and (run_dir / "summary.json").is_file()
+
+
+def test_a_run_its_cap_stopped_in_the_middle_of_an_episode_waits_for_rerun_capped(reproduce, tmp_path):
+    _stopped_by_its_cap(tmp_path, last_episode_end=149_850)  # train refuses to continue such a run
+    budget = ["budget.max_frames=400000"]
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
+    assert "in the middle of an episode; --rerun-capped starts it afresh" in message and reproduce.started == []
+    reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None,
+                   rerun_capped=True)
+    assert not any(arg.startswith("resume=") for arg in reproduce.started[-1].command)
 
 
 @pytest.mark.parametrize("budget, starts", [(["budget.max_frames=400000"], True), (["budget.max_frames=150000"], False),

@@ -1,8 +1,13 @@
 """Sweeps through Hydra's launchers and sweeper, and the report over a multirun dir."""
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
-from conftest import CONF, TINY, run_app
+from conftest import CONF, ROOT, TINY, run_app
 from torchrl_novelty.report import write_report
 
 FAST = ["env=cartpole", *TINY, "budget.max_episodes=1"]
@@ -20,6 +25,40 @@ def test_basic_multirun_gives_each_job_its_own_dir_named_by_its_overrides(tmp_pa
     names = sorted(p.name for p in sweep.iterdir() if p.is_dir())
     assert [name[:2] for name in names] == ["0_", "1_"]
     assert names[0].endswith("seed=0") and names[1].endswith("seed=1") and "env=cartpole" in names[0]
+
+
+def test_a_job_with_a_bad_config_fails_alone_and_the_sweep_runs_the_others(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = run_app("-m", *TINY, "budget.max_episodes=1", "env=gym,cartpole", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert "error: env.id" in result.stderr
+    assert result.returncode != 0  # Hydra reports the failed job once the sweep is over
+    assert _job_seeds(sweep) == [0]  # the cartpole job ran
+
+
+def test_a_stop_request_in_a_serial_sweep_saves_the_job_and_starts_no_next_one(tmp_path):
+    sweep = tmp_path / "sweep"
+    command = [sys.executable, str(ROOT / "run.py"), "-m", "env=cartpole", *TINY, "budget.max_episodes=200", "seed=0,1",
+               f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.time() + 60
+    while time.time() < deadline and not any(len(m.read_text().splitlines()) > 3 for m in sweep.glob("*/metrics.csv")):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert [p.name[:2] for p in sweep.iterdir() if p.is_dir()] == ["0_"]
+    assert json.loads(next(sweep.glob("0_*/summary.json")).read_text())["stop_reason"] == "interrupted"
+
+
+def test_a_sweep_launched_again_with_a_larger_budget_continues_each_job_in_its_dir(tmp_path):
+    args = ["-m", *[item for item in FAST if not item.startswith("budget.")], "seed=0", "resume=auto",
+            f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    assert run_app(*args, "budget.max_episodes=2", cwd=tmp_path).returncode == 0
+    result = run_app(*args, "budget.max_episodes=4", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (job,) = [p for p in (tmp_path / "sweep").iterdir() if p.is_dir()]
+    assert json.loads((job / "summary.json").read_text())["episodes"] == 4 and "continuing" in result.stdout + result.stderr
 
 
 def _assert_report_has_both_jobs(sweep):

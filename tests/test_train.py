@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from conftest import TINY, make_config
-from torchrl_novelty.checkpoint import buffer_dirs, load_checkpoint
+from torchrl_novelty.checkpoint import RunDirInUse, buffer_dirs, load_checkpoint, run_dir_lock
 from torchrl_novelty.config import ConfigError
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.evaluate import evaluate
@@ -250,6 +250,17 @@ def test_a_buffer_left_by_a_cut_off_save_is_ignored_and_removed(tiny_cfg, tmp_pa
     train(tiny_cfg(f"resume={tmp_path / 'one'}"), tmp_path / "ignored", budget={"max_episodes": 2})
     assert (tmp_path / "one" / "metrics.csv").read_text() == (tmp_path / "two" / "metrics.csv").read_text()
     assert [path.name for path in buffer_dirs(tmp_path / "one")] == [load_checkpoint(tmp_path / "one" / "last.pt")["buffer"]]
+
+
+def test_a_run_dir_another_run_is_training_in_is_refused_before_anything_is_written(tiny_cfg, tmp_path):
+    with run_dir_lock(tmp_path), pytest.raises(RunDirInUse, match=f"{tmp_path} is in use by another run"):
+        train(tiny_cfg("budget.max_episodes=1"), tmp_path)
+    assert sorted(path.name for path in tmp_path.iterdir()) == [".lock"]
+
+
+def test_resume_that_is_not_a_path_is_refused(tiny_cfg, tmp_path):
+    with pytest.raises(ConfigError, match="resume must be null, auto or a run dir; got True"):
+        train(tiny_cfg("resume=true"), tmp_path)
 
 
 def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):

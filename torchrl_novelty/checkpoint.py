@@ -5,14 +5,21 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # Windows: runs are not locked
+    fcntl = None
 
 import torch
 from torchrl.data import ReplayBuffer
 
 __all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint",
-           "save_resumable", "buffer_dir", "buffer_dirs"]
+           "save_resumable", "buffer_dir", "buffer_dirs", "RunDirInUse", "run_dir_lock"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
@@ -20,6 +27,49 @@ FORMAT = "torchrl_novelty.checkpoint/1"
 
 class CheckpointError(ValueError):
     """A file is not a readable torchrl_novelty checkpoint."""
+
+
+class RunDirInUse(CheckpointError):
+    """Another process is training in this run directory."""
+
+
+@contextmanager
+def run_dir_lock(run_dir: str | os.PathLike) -> Iterator[None]:
+    """Holds ``run_dir`` for one process: an exclusive ``flock`` on ``run_dir/.lock``, released on exit.
+
+    Two runs writing one directory (two jobs given the same ``hydra.run.dir``, a run resumed
+    while it still runs) would interleave their checkpoints and metrics; the second is refused
+    instead. The operating system drops the lock of a process that dies, so a killed run
+    leaves nothing to clean up. Where ``fcntl`` is missing (Windows) nothing is locked.
+
+    Raises:
+        RunDirInUse: another process holds ``run_dir``; the message names its pid.
+
+    Example:
+        >>> import tempfile
+        >>> run_dir = tempfile.mkdtemp()
+        >>> with run_dir_lock(run_dir):
+        ...     with run_dir_lock(run_dir):
+        ...         pass
+        Traceback (most recent call last):
+        ...
+        torchrl_novelty.checkpoint.RunDirInUse: ... is in use by another run (pid ...); ...
+    """
+    path = Path(run_dir) / ".lock"
+    with open(path, "a+") as handle:
+        if fcntl is not None:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.seek(0)
+                owner = handle.read().strip() or "unknown"
+                raise RunDirInUse(f"{run_dir} is in use by another run (pid {owner}); "
+                                  "give each run its own hydra.run.dir") from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"{os.getpid()}\n")
+            handle.flush()
+        yield
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:

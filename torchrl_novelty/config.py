@@ -6,12 +6,14 @@ import importlib.util
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "TIMINGS",
+__all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
+           "TIMINGS",
            "ConfigError", "StopReason", "budget_left", "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
@@ -46,6 +48,8 @@ class StopReason:
 BUDGET_STOPS = (StopReason.MAX_EPISODES, StopReason.MAX_FRAMES)
 #: Stop reasons of a finished run (not interrupted, not broken by a NaN).
 FINISHED_STOPS = (StopReason.SOLVED, *BUDGET_STOPS)
+#: Stop reasons of a run whose outcome is known: finished, or diverged (a NaN is a failure of the method).
+OUTCOME_STOPS = (*FINISHED_STOPS, StopReason.NON_FINITE)
 
 
 class ConfigError(ValueError):
@@ -94,6 +98,17 @@ def _positive_ints(value: Any) -> bool:
     return all(_is_int(v) and v >= 1 for v in value)
 
 
+def _is_device(value: Any) -> bool:
+    """A device string naming the CPU or a CUDA device this torch can use."""
+    try:
+        device = torch.device(value)
+    except (RuntimeError, TypeError):
+        return False
+    if device.type == "cuda":
+        return torch.cuda.is_available() and (device.index or 0) < torch.cuda.device_count()
+    return device.type == "cpu"
+
+
 def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
     """A copy of ``cfg`` with each key of :data:`LEGACY_DEFAULTS` it lacks set to its legacy value.
 
@@ -123,9 +138,11 @@ def validate(cfg: DictConfig) -> None:
     Raises:
         ConfigError: with a one-line message naming the key, the value and the valid choices.
     """
-    _require(cfg, "seed", _is_int, "an integer")
+    _require(cfg, "seed", lambda v: _is_int(v) and 0 <= v < 2**32, "an integer in [0, 2**32 - 1]")
     _require(cfg, "threads", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
-    _require(cfg, "device", lambda v: isinstance(v, str) and v.split(":")[0] in ("cpu", "cuda"), "'cpu' or 'cuda[:N]'")
+    gpus = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    _require(cfg, "device", lambda v: isinstance(v, str) and _is_device(v),
+             f"'cpu' or 'cuda[:N]' with N below the {gpus} CUDA device(s) this torch sees")
     _require(cfg, "budget.max_episodes", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
     _require(cfg, "budget.max_frames", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
 

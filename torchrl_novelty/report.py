@@ -184,7 +184,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "",
         "Success: a run succeeds at its first training episode whose extrinsic return is above the",
         "threshold, within its budget (the paper's: 2000 episodes; a frame cap, where set, stops a run",
-        "earlier and it counts as not solved). Rate with a 95% Wilson interval;",
+        "earlier and it counts as not solved, as does a run that diverged to a NaN). Rate with a 95% Wilson interval;",
         "score: the winning episode's return, mean ± std over solved runs; episodes, frames and wall",
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold. Beside the paper's rate: beaten",

@@ -18,7 +18,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.config import ABSENT, FINISHED_STOPS, with_legacy_defaults
+from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
 
 __all__ = ["GroupKey", "RunRecord", "collect_runs", "group_name", "group_runs"]
 
@@ -87,8 +87,9 @@ class RunRecord:
 
     @property
     def finished(self) -> bool:
-        """Whether the run ended by its stop rule (solved or out of budget), not interrupted or still running."""
-        return self.summary is not None and self.summary["stop_reason"] in FINISHED_STOPS
+        """Whether the run's outcome is known: solved, out of budget or diverged (a NaN: not solved);
+        not interrupted or still running."""
+        return self.summary is not None and self.summary["stop_reason"] in OUTCOME_STOPS
 
 
 def collect_runs(roots: list[Path]) -> list[RunRecord]:

@@ -26,7 +26,8 @@ from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import CheckpointError, buffer_dir, load_checkpoint, save_checkpoint, save_resumable
+from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, load_checkpoint, run_dir_lock, save_checkpoint,
+                                        save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
@@ -226,10 +227,13 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     Raises:
         ConfigError: a config value is invalid (before anything is built).
         NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
-        CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it.
+        CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it;
+            :class:`~torchrl_novelty.checkpoint.RunDirInUse`: another process is training in ``run_dir``.
     """
     checkpoint = None
     resume = cfg.get("resume")
+    if resume is not None and not isinstance(resume, str):
+        raise ConfigError(f"resume must be null, auto or a run dir; got {resume!r}")
     if resume == "auto":
         resume = run_dir if (Path(run_dir) / "last.pt").is_file() else None
     if resume:
@@ -240,6 +244,11 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     validate(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    with run_dir_lock(run_dir):
+        return _train(cfg, run_dir, checkpoint)
+
+
+def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str, Any]:
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
     if progress.stop_reason in FINISHED_STOPS:
