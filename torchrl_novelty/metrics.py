@@ -75,6 +75,17 @@ class MetricsWriter:
         experiment: the experiment name the logger files its data under.
         resume_episode: when resuming, rows after this episode are dropped
             (they were logged after the checkpoint the run restarts from).
+        resume_frames: when resuming, the checkpoint's frame count: the ``csv`` logger's rows
+            past it (its steps are frames) are dropped likewise. Other backends keep what they logged.
+
+    Example:
+        >>> import tempfile
+        >>> run_dir = Path(tempfile.mkdtemp())
+        >>> writer = MetricsWriter(run_dir, "none", "demo")
+        >>> writer.write({"episode": 1, "frames": 200, "score": -200.0, "wall_time": 1.5, "fps": 133.3})
+        >>> writer.close()
+        >>> read_metrics(run_dir / "metrics.csv")[0]["score"]
+        '-200.0'
     """
 
     def __init__(
@@ -83,10 +94,13 @@ class MetricsWriter:
         backend: str,
         experiment: str,
         resume_episode: int | None = None,
+        resume_frames: int | None = None,
     ) -> None:
         self.metrics = _CsvTable(run_dir / "metrics.csv", METRICS, resume_episode)
         self.timing = _CsvTable(run_dir / "timing.csv", TIMING, resume_episode)
         self.logger: Logger | None = None
+        if backend == "csv" and resume_frames is not None:
+            _drop_csv_scalars_after(run_dir / "logs", resume_frames)
         if backend != "none":
             kwargs: dict[str, Any] = {}
             if backend == "wandb":
@@ -109,6 +123,14 @@ class MetricsWriter:
     def close(self) -> None:
         self.metrics.close()
         self.timing.close()
+
+
+def _drop_csv_scalars_after(logs: Path, step: int) -> None:
+    """Removes the rows past ``step`` from TorchRL's ``CSVLogger`` files (``<name>/scalars/<key>.csv``,
+    one ``step,value`` line each), which it appends to."""
+    for path in logs.glob("*/scalars/*.csv"):
+        lines = path.read_text().splitlines(keepends=True)
+        path.write_text("".join(line for line in lines if int(line.split(",", 1)[0]) <= step))
 
 
 def read_metrics(path: str | Path) -> list[dict[str, str]]:

@@ -291,7 +291,8 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
         torch.set_rng_state(checkpoint["rng"]["torch"])
         random.setstate(checkpoint["rng"]["python"])
     metrics = MetricsWriter(run_dir, cfg.logger.backend, f"{cfg.env.name}_{cfg.reward.mode}",
-                            resume_episode=progress.episode if checkpoint else None)
+                            resume_episode=progress.episode if checkpoint else None,
+                            resume_frames=progress.frames if checkpoint else None)
     updates_per_batch = cfg.collector.updates_per_batch
     if updates_per_batch is None:
         updates_per_batch = cfg.collector.frames_per_batch
