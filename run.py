@@ -33,11 +33,22 @@ class JobError(RuntimeError):
     """One sweep job's error: Hydra records the job as failed and runs the others."""
 
 
+def _task_overrides() -> list:
+    return OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)
+
+
 def budget_overrides(cfg: DictConfig) -> dict:
     """The ``budget.*`` keys given on the command line: they apply to a resumed run too."""
-    keys = [override.key_or_group for override in
-            OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)]
+    keys = [override.key_or_group for override in _task_overrides()]
     return {key: cfg.budget[key] for key in (k.removeprefix("budget.") for k in keys if k.startswith("budget."))}
+
+
+def ignored_on_resume(cfg: DictConfig) -> list[str]:
+    """The overrides a ``resume=<run dir>`` ignores: all but ``resume`` and ``budget.*``."""
+    if cfg.get("resume") in (None, "auto"):
+        return []
+    return [override.input_line for override in _task_overrides()
+            if override.key_or_group != "resume" and not override.key_or_group.startswith("budget.")]
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
@@ -51,6 +62,10 @@ def main(cfg: DictConfig) -> float:
     """
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     sweep = HydraConfig.get().mode == RunMode.MULTIRUN
+    ignored = ignored_on_resume(cfg)
+    if ignored:
+        log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
+                    " ".join(ignored))
     try:
         summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg))
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
