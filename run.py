@@ -43,6 +43,15 @@ def budget_overrides(cfg: DictConfig) -> dict:
     return {key: cfg.budget[key] for key in (k.removeprefix("budget.") for k in keys if k.startswith("budget."))}
 
 
+def check_env_override(cfg: DictConfig) -> None:
+    """Refuses ``env.id`` given without ``env.threshold`` in a named env group, whose threshold is its own env's."""
+    keys = {override.key_or_group for override in _task_overrides()}
+    group = HydraConfig.get().runtime.choices.get("env")
+    if "env.id" in keys and "env.threshold" not in keys and group != "gym":
+        raise ConfigError(f"env.id={cfg.env.id} with env={group} keeps {group}'s threshold ({cfg.env.threshold}); "
+                          f"use env=gym env.id={cfg.env.id} for gymnasium's threshold, or give env.threshold too")
+
+
 def ignored_on_resume(cfg: DictConfig) -> list[str]:
     """The overrides a ``resume=<run dir>`` ignores: all but ``resume`` and ``budget.*``."""
     if cfg.get("resume") in (None, "auto"):
@@ -67,6 +76,7 @@ def main(cfg: DictConfig) -> float:
         log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
                     " ".join(ignored))
     try:
+        check_env_override(cfg)
         summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg))
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)

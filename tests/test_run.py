@@ -29,6 +29,18 @@ def test_bad_value_stops_with_one_line(tmp_path):
     assert result.stderr.strip() == "error: reward.beta must be a number >= 0; got -1"
 
 
+def test_another_env_id_in_a_named_env_group_needs_its_threshold(tmp_path):
+    result = run_app("env=cartpole", "env.id=CartPole-v0", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert result.returncode == 1
+    assert result.stderr.strip() == ("error: env.id=CartPole-v0 with env=cartpole keeps cartpole's threshold (475); "
+                                     "use env=gym env.id=CartPole-v0 for gymnasium's threshold, or give env.threshold too")
+    run_dir = tmp_path / "given"
+    result = run_app(*FAST, "env.id=CartPole-v0", "env.threshold=195", "budget.max_episodes=1", f"hydra.run.dir={run_dir}",
+                     cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert json.loads((run_dir / "summary.json").read_text())["threshold"] == 195
+
+
 def test_unknown_group_option_lists_the_choices(tmp_path):
     result = run_app("env=mountaincat", cwd=tmp_path)
     assert result.returncode != 0
