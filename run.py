@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
 from torchrl_novelty.config import ConfigError, StopReason
@@ -31,6 +32,17 @@ INTERRUPTED_EXIT = 130
 
 class JobError(RuntimeError):
     """One sweep job's error: Hydra records the job as failed and runs the others."""
+
+
+def hydra_run_dir(resume: object, fresh: str, now: str) -> str:
+    """Hydra's run dir (``conf/config.yaml``): ``fresh``; with ``resume=<run dir>`` that holds a ``last.pt``,
+    ``<run dir>/resumed/<now>``, so the resumed session's ``run.log`` and ``.hydra/`` stay with the run."""
+    if isinstance(resume, str) and resume != "auto" and (Path(resume) / "last.pt").is_file():
+        return str(Path(resume) / "resumed" / now)
+    return fresh
+
+
+OmegaConf.register_new_resolver("run_dir", hydra_run_dir)
 
 
 def _task_overrides() -> list:

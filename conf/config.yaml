@@ -57,8 +57,8 @@ hydra:
     config:
       override_dirname:  # a job's dir, without the keys that continue it: the same dir on a re-launch
         exclude_keys: [resume, budget.max_episodes, budget.max_frames, logger.progress]
-  run:  # with microseconds: two runs started in the same second get two dirs
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${reward.mode}_${timing.name}_seed${seed}
+  run:  # with microseconds: two runs started in the same second get two dirs; a resume's: inside its run's dir
+    dir: "${run_dir:${resume},'outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${reward.mode}_${timing.name}_seed${seed}','${now:%Y-%m-%d_%H-%M-%S}'}"
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

@@ -82,7 +82,7 @@ def test_a_run_its_budget_stopped_continues_under_a_larger_one_as_if_started_wit
     assert "max_episodes: 8" in (run_dir / "config.yaml").read_text()
 
 
-def test_resume_names_the_overrides_it_ignores(tmp_path):
+def test_resume_names_the_overrides_it_ignores_and_logs_inside_the_run_dir(tmp_path):
     run_dir = tmp_path / "run"
     assert run_app(*FAST, "budget.max_episodes=1", f"hydra.run.dir={run_dir}", cwd=tmp_path).returncode == 0
     result = run_app(f"resume={run_dir}", "agent.lr=1", "budget.max_episodes=2", cwd=tmp_path)
@@ -90,6 +90,8 @@ def test_resume_names_the_overrides_it_ignores(tmp_path):
     warning = next(line for line in (result.stdout + result.stderr).splitlines() if "resume: ignoring" in line)
     assert "agent.lr=1" in warning and "budget.max_episodes" not in warning.split("(")[0]
     assert "lr: 0.0003" in (run_dir / "config.yaml").read_text()
+    (session,) = (run_dir / "resumed").iterdir()  # the resumed session's log, not a new dir under outputs/
+    assert "resume: ignoring agent.lr=1" in (session / "run.log").read_text() and not (tmp_path / "outputs").exists()
 
 
 def test_evaluate_command_prints_mean_and_std(tmp_path):
