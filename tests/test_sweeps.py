@@ -95,6 +95,15 @@ def test_optuna_sweeper_runs_the_search_space(tmp_path):
     assert "best_params" in best and "agent.lr" in best and "best_value: -" in best
 
 
+def test_an_optuna_trial_that_fails_is_recorded_and_the_study_goes_on(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = run_app("-m", "+search=paper_knobs", "hydra.sweeper.n_trials=4", "reward.beta=choice(-1,1)", *FAST,
+                     f"hydra.sweep.dir={sweep}", cwd=tmp_path, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "Failed experiment: reward.beta must be a number >= 0; got -1" in result.stdout + result.stderr
+    assert len(list(sweep.glob("trial*"))) == 4 and "best_params" in (sweep / "optimization_results.yaml").read_text()
+
+
 def _launcher(*overrides):
     """The launcher config ``run.py -m`` would use with ``overrides``, and the launcher it builds."""
     from hydra import compose, initialize_config_dir

@@ -13,6 +13,7 @@ hydra:
     direction: maximize
     n_trials: 45
     n_jobs: 1
+    max_failure_rate: 1.0   # a trial that fails (a NaN, a bad value) is recorded FAIL and the study goes on
     sampler:
       seed: 0
     params:
