@@ -42,7 +42,7 @@ def hydra_run_dir(resume: object, fresh: str, now: str) -> str:
     return fresh
 
 
-OmegaConf.register_new_resolver("run_dir", hydra_run_dir)
+OmegaConf.register_new_resolver("run_dir", hydra_run_dir, replace=True)
 
 
 def _task_overrides() -> list:
@@ -56,7 +56,10 @@ def budget_overrides(cfg: DictConfig) -> dict:
 
 
 def check_env_override(cfg: DictConfig) -> None:
-    """Refuses ``env.id`` given without ``env.threshold`` in a named env group, whose threshold is its own env's."""
+    """Refuses ``env.id`` given without ``env.threshold`` in a named env group, whose threshold is its own env's
+    (a ``resume=<run dir>`` keeps its saved config: nothing to check)."""
+    if cfg.get("resume") not in (None, "auto"):
+        return
     keys = {override.key_or_group for override in _task_overrides()}
     group = HydraConfig.get().runtime.choices.get("env")
     if "env.id" in keys and "env.threshold" not in keys and group != "gym":
