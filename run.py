@@ -17,6 +17,7 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
@@ -34,44 +35,40 @@ class JobError(RuntimeError):
     """One sweep job's error: Hydra records the job as failed and runs the others."""
 
 
+def resumed_dir(resume: object) -> Path | None:
+    """The run dir that ``resume=<run dir>`` names; ``None`` for null, ``auto`` (or a value train refuses)."""
+    return Path(resume) if isinstance(resume, str) and resume not in ("", "auto") else None
+
+
 def hydra_run_dir(resume: object, fresh: str, now: str) -> str:
     """Hydra's run dir (``conf/config.yaml``): ``fresh``; with ``resume=<run dir>`` that holds a ``last.pt``,
     ``<run dir>/resumed/<now>``, so the resumed session's ``run.log`` and ``.hydra/`` stay with the run."""
-    if isinstance(resume, str) and resume != "auto" and (Path(resume) / "last.pt").is_file():
-        return str(Path(resume) / "resumed" / now)
-    return fresh
+    run_dir = resumed_dir(resume)
+    return str(run_dir / "resumed" / now) if run_dir and (run_dir / "last.pt").is_file() else fresh
 
 
 OmegaConf.register_new_resolver("run_dir", hydra_run_dir, replace=True)
 
 
-def _task_overrides() -> list:
-    return OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)
-
-
-def budget_overrides(cfg: DictConfig) -> dict:
+def budget_overrides(cfg: DictConfig, overrides: list[Override]) -> dict:
     """The ``budget.*`` keys given on the command line: they apply to a resumed run too."""
-    keys = [override.key_or_group for override in _task_overrides()]
-    return {key: cfg.budget[key] for key in (k.removeprefix("budget.") for k in keys if k.startswith("budget."))}
+    keys = (override.key_or_group.removeprefix("budget.") for override in overrides
+            if override.key_or_group.startswith("budget."))
+    return {key: cfg.budget[key] for key in keys}
 
 
-def check_env_override(cfg: DictConfig) -> None:
-    """Refuses ``env.id`` given without ``env.threshold`` in a named env group, whose threshold is its own env's
-    (a ``resume=<run dir>`` keeps its saved config: nothing to check)."""
-    if cfg.get("resume") not in (None, "auto"):
-        return
-    keys = {override.key_or_group for override in _task_overrides()}
+def check_env_override(cfg: DictConfig, overrides: list[Override]) -> None:
+    """Refuses ``env.id`` given without ``env.threshold`` in a named env group, whose threshold is its own env's."""
+    keys = {override.key_or_group for override in overrides}
     group = HydraConfig.get().runtime.choices.get("env")
     if "env.id" in keys and "env.threshold" not in keys and group != "gym":
         raise ConfigError(f"env.id={cfg.env.id} with env={group} keeps {group}'s threshold ({cfg.env.threshold}); "
                           f"use env=gym env.id={cfg.env.id} for gymnasium's threshold, or give env.threshold too")
 
 
-def ignored_on_resume(cfg: DictConfig) -> list[str]:
+def ignored_on_resume(overrides: list[Override]) -> list[str]:
     """The overrides a ``resume=<run dir>`` ignores: all but ``resume`` and ``budget.*``."""
-    if cfg.get("resume") in (None, "auto"):
-        return []
-    return [override.input_line for override in _task_overrides()
+    return [override.input_line for override in overrides
             if override.key_or_group != "resume" and not override.key_or_group.startswith("budget.")]
 
 
@@ -86,13 +83,16 @@ def main(cfg: DictConfig) -> float:
     """
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     sweep = HydraConfig.get().mode == RunMode.MULTIRUN
-    ignored = ignored_on_resume(cfg)
+    overrides = OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)
+    resuming = resumed_dir(cfg.get("resume")) is not None
+    ignored = ignored_on_resume(overrides) if resuming else []
     if ignored:
         log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
                     " ".join(ignored))
     try:
-        check_env_override(cfg)
-        summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg))
+        if not resuming:  # a resumed run keeps its saved config: nothing to check
+            check_env_override(cfg, overrides)
+        summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg, overrides))
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)
         if sweep:

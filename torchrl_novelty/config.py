@@ -13,8 +13,7 @@ from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
 __all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
-           "TIMINGS",
-           "ConfigError", "StopReason", "budget_left", "validate", "with_legacy_defaults"]
+           "TIMINGS", "ConfigError", "StopReason", "budget_left", "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
@@ -98,15 +97,13 @@ def _positive_ints(value: Any) -> bool:
     return all(_is_int(v) and v >= 1 for v in value)
 
 
-def _is_device(value: Any) -> bool:
-    """A device string naming the CPU or a CUDA device this torch can use."""
+def _is_device(value: Any, gpus: int) -> bool:
+    """A device string naming the CPU or one of the ``gpus`` CUDA devices."""
     try:
         device = torch.device(value)
     except (RuntimeError, TypeError):
         return False
-    if device.type == "cuda":
-        return torch.cuda.is_available() and (device.index or 0) < torch.cuda.device_count()
-    return device.type == "cpu"
+    return device.type == "cpu" or (device.type == "cuda" and (device.index or 0) < gpus)
 
 
 def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
@@ -140,8 +137,8 @@ def validate(cfg: DictConfig) -> None:
     """
     _require(cfg, "seed", lambda v: _is_int(v) and 0 <= v < 2**32, "an integer in [0, 2**32 - 1]")
     _require(cfg, "threads", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
-    gpus = torch.cuda.device_count() if torch.cuda.is_available() else 0
-    _require(cfg, "device", lambda v: isinstance(v, str) and _is_device(v),
+    gpus = torch.cuda.device_count()  # 0 where torch has no CUDA or sees no GPU
+    _require(cfg, "device", lambda v: isinstance(v, str) and _is_device(v, gpus),
              f"'cpu' or 'cuda[:N]' with N below the {gpus} CUDA device(s) this torch sees")
     _require(cfg, "budget.max_episodes", lambda v: _is_int(v) and v >= 1, "an integer >= 1")
     _require(cfg, "budget.max_frames", lambda v: v is None or (_is_int(v) and v >= 1), "null or an integer >= 1")
