@@ -41,9 +41,8 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from torchrl_novelty.checkpoint import buffer_dirs
+from torchrl_novelty.checkpoint import CheckpointError, buffer_dirs, continuation_problem, load_checkpoint
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
-from torchrl_novelty.metrics import read_metrics
 from torchrl_novelty.report import write_report
 from torchrl_novelty.signals import StopRequest
 
@@ -111,28 +110,34 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
-def _ends_an_episode(run_dir: Path, frames: int) -> bool:
-    """Whether ``frames`` is where an episode in ``run_dir/metrics.csv`` ended."""
-    rows = read_metrics(run_dir / "metrics.csv") if (run_dir / "metrics.csv").is_file() else []
-    return bool(rows) and int(rows[-1]["frames"]) == frames
+def _continuation_problem(run_dir: Path) -> str | None:
+    """Why the run in ``run_dir``, stopped by its budget, cannot continue (``None``: it can), as ``train`` decides."""
+    try:
+        checkpoint = load_checkpoint(run_dir / "last.pt")
+    except FileNotFoundError:
+        return "has no last.pt to resume from"
+    except CheckpointError as err:
+        return f"has a last.pt it cannot resume from ({err})"
+    return continuation_problem(run_dir, checkpoint)
 
 
-def _status(run_dir: Path, budget: list[str]) -> str:
+def _status(run_dir: Path, budget: list[str]) -> tuple[str, str | None]:
     """``new``, ``resumable`` (interrupted, or stopped by a budget that ``budget`` raises), ``capped`` (stopped
-    by a budget that ``budget`` raises, with nothing to resume from or in the middle of an episode, where
-    ``train`` refuses to continue) or ``done``."""
-    resumable = (run_dir / "last.pt").is_file() and bool(buffer_dirs(run_dir))
+    by a budget that ``budget`` raises, where ``train`` refuses to continue: no buffer, or in the middle of an
+    episode) or ``done``; with, for ``capped``, why it cannot continue."""
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
     if summary is not None and summary["stop_reason"] != StopReason.INTERRUPTED:
         if not (budget and summary["stop_reason"] in BUDGET_STOPS):
-            return "done"
+            return "done", None
         limits = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml").budget,
                                  OmegaConf.from_dotlist(budget).budget)
         if not budget_left(limits, summary["episodes"], summary["frames"]):
-            return "done"
-        return "resumable" if resumable and _ends_an_episode(run_dir, summary["frames"]) else "capped"
-    return "resumable" if resumable else "new"
+            return "done", None
+        problem = _continuation_problem(run_dir)
+        return ("capped", problem) if problem else ("resumable", None)
+    resumable = (run_dir / "last.pt").is_file() and bool(buffer_dirs(run_dir))
+    return ("resumable" if resumable else "new"), None
 
 
 def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str],
@@ -141,12 +146,12 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
     cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
     budget = [item for item in extra if item.startswith("budget.")]
-    status = _status(run_dir, budget)
+    status, problem = _status(run_dir, budget)
     if status == "done":
         return f"{run_dir.relative_to(ROOT)}: already done"
     if status == "capped" and not rerun_capped:
-        return (f"{run_dir.relative_to(ROOT)}: stopped by its budget with no last.pt and buffer to resume "
-                "from, or in the middle of an episode; --rerun-capped starts it afresh under the budget given")
+        return (f"{run_dir.relative_to(ROOT)}: stopped by its budget and cannot continue: it {problem}. "
+                "--rerun-capped starts it afresh under the budget given")
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:

@@ -8,8 +8,9 @@ from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 import torchrl_novelty.checkpoint as checkpoint_module
-from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, find_checkpoint,
-                                        load_checkpoint, run_dir_lock, save_checkpoint, save_resumable)
+from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, continuation_problem,
+                                        find_checkpoint, load_checkpoint, run_dir_lock, save_checkpoint,
+                                        save_resumable)
 
 
 def test_round_trip_with_weights_only(tmp_path):
@@ -83,6 +84,22 @@ def test_a_checkpoint_from_before_buffers_were_named_resumes_with_buffer_dir(tmp
     assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) is None
     (tmp_path / "buffer").mkdir()
     assert buffer_dir(tmp_path, load_checkpoint(tmp_path / "last.pt")) == tmp_path / "buffer"
+
+
+@pytest.mark.parametrize("episode_end, keep_buffer, problem", [
+    (300, True, None),
+    (250, True, "stopped at frame 300, 50 frames into episode 4;"),
+    (300, False, "kept no replay buffer"),
+    (None, True, "stopped at frame 300, 300 frames into episode 4;"),  # a checkpoint from before the counter
+])
+def test_a_budget_stopped_run_continues_only_from_an_episode_end_with_its_buffer(tmp_path, episode_end, keep_buffer,
+                                                                                 problem):
+    progress = {"episode": 3, "frames": 300}
+    if episode_end is not None:
+        progress["episode_end_frame"] = episode_end
+    save_resumable(tmp_path, {"progress": progress}, _buffer(3) if keep_buffer else None)
+    found = continuation_problem(tmp_path, load_checkpoint(tmp_path / "last.pt"))
+    assert found is None if problem is None else found.startswith(problem)
 
 
 def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):

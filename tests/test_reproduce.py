@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import pytest
 
 from conftest import ROOT, load_script
+from torchrl_novelty.checkpoint import save_checkpoint
 
 
 class FakeProcess:
@@ -105,8 +106,8 @@ def _stopped_by_its_cap(tmp_path, buffer=True, last_episode_end=150000):
     run_dir.mkdir(parents=True)
     (run_dir / "config.yaml").write_text("budget:\n  max_episodes: 2000\n  max_frames: 150000\n")
     (run_dir / "summary.json").write_text(json.dumps({"stop_reason": "max_frames", "episodes": 750, "frames": 150000}))
-    (run_dir / "metrics.csv").write_text(f"episode,frames,score\n750,{last_episode_end},-200\n")
-    (run_dir / "last.pt").write_bytes(b"")
+    progress = {"episode": 750, "frames": 150000, "episode_end_frame": last_episode_end}
+    save_checkpoint(run_dir / "last.pt", {"kind": "training", "progress": progress, "buffer": "buffer"})
     if buffer:
         (run_dir / "buffer").mkdir()
     return run_dir
@@ -128,15 +129,29 @@ def test_a_run_its_cap_stopped_without_a_buffer_waits_for_rerun_capped(reproduce
     run_dir = _stopped_by_its_cap(tmp_path, buffer=False)
     budget = ["budget.max_frames=400000"]
     message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
-    assert "--rerun-capped starts it afresh" in message
+    assert "cannot continue: it kept no replay buffer" in message and "--rerun-capped starts it afresh" in message
     assert reproduce.started == [] and (run_dir / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("last", [None, b"not a checkpoint"])
+def test_a_run_its_cap_stopped_without_a_readable_last_pt_waits_for_rerun_capped(reproduce, tmp_path, last):
+    run_dir = _stopped_by_its_cap(tmp_path)
+    if last is None:
+        (run_dir / "last.pt").unlink()
+    else:
+        (run_dir / "last.pt").write_bytes(last)
+    message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2,
+                             ["budget.max_frames=400000"], None)
+    expected = "it has no last.pt to resume from" if last is None else "it has a last.pt it cannot resume from"
+    assert expected in message and reproduce.started == []
 
 
 def test_a_run_its_cap_stopped_in_the_middle_of_an_episode_waits_for_rerun_capped(reproduce, tmp_path):
     _stopped_by_its_cap(tmp_path, last_episode_end=149_850)  # train refuses to continue such a run
     budget = ["budget.max_frames=400000"]
     message = reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None)
-    assert "in the middle of an episode; --rerun-capped starts it afresh" in message and reproduce.started == []
+    assert "cannot continue: it stopped at frame 150000, 150 frames into episode 751" in message
+    assert "--rerun-capped starts it afresh" in message and reproduce.started == []
     reproduce._run(reproduce.processes, "mountaincar", "intrinsic", "stored", "autoencoder", 2, budget, None,
                    rerun_capped=True)
     assert not any(arg.startswith("resume=") for arg in reproduce.started[-1].command)

@@ -19,7 +19,7 @@ import torch
 from torchrl.data import ReplayBuffer
 
 __all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint",
-           "save_resumable", "buffer_dir", "buffer_dirs", "RunDirInUse", "run_dir_lock"]
+           "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "RunDirInUse", "run_dir_lock"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
@@ -174,3 +174,30 @@ def buffer_dir(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> Path |
 def buffer_dirs(run_dir: str | os.PathLike) -> list[Path]:
     """Every replay buffer directory in ``run_dir``: the one ``last.pt`` names, and any a cut-off save left."""
     return sorted(path for path in Path(run_dir).glob("buffer*") if path.is_dir())
+
+
+def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> str | None:
+    """Why the run in ``run_dir``, stopped by its budget, cannot go on under a larger one; ``None`` if it can.
+
+    The reason reads on from the run dir's name: ``f"{run_dir} {problem}"``.
+
+    A run continues only from an episode's end (a cap that fell mid-episode lost what the rest of
+    that episode would have been) and with the replay buffer its ``last.pt`` names.
+
+    Args:
+        run_dir: the run's directory.
+        checkpoint: its ``last.pt``, as :func:`load_checkpoint` reads it.
+
+    Example:
+        >>> progress = {"episode": 750, "frames": 150000, "episode_end_frame": 149850}
+        >>> continuation_problem("runs/seed2", {"progress": progress, "buffer": None}).split(";")[0]
+        'stopped at frame 150000, 150 frames into episode 751'
+    """
+    progress = checkpoint["progress"]
+    frames, episode_end = progress["frames"], progress.get("episode_end_frame", 0)
+    if frames != episode_end:
+        return (f"stopped at frame {frames}, {frames - episode_end} frames into episode "
+                f"{progress['episode'] + 1}; only a run stopped at an episode's end continues under a larger budget")
+    if buffer_dir(run_dir, checkpoint) is None:
+        return "kept no replay buffer (written by an older version?); it cannot continue under a larger budget"
+    return None

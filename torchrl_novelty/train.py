@@ -26,8 +26,8 @@ from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, load_checkpoint, run_dir_lock, save_checkpoint,
-                                        save_resumable)
+from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, continuation_problem, load_checkpoint,
+                                        run_dir_lock, save_checkpoint, save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
@@ -191,19 +191,6 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
     return saved, checkpoint
 
 
-def _check_continuable(run_dir: Path, progress: Progress, checkpoint: dict) -> None:
-    """A run stopped by its budget continues only from an episode's end, with its replay buffer."""
-    if progress.frames != progress.episode_end_frame:
-        raise ConfigError(
-            f"resume: {run_dir} stopped at frame {progress.frames}, "
-            f"{progress.frames - progress.episode_end_frame} frames into episode {progress.episode + 1}; "
-            "only a run stopped at an episode's end continues under a larger budget"
-        )
-    if buffer_dir(run_dir, checkpoint) is None:
-        raise ConfigError(f"resume: {run_dir} kept no replay buffer (written by an older version?); "
-                          "it cannot continue under a larger budget")
-
-
 def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
 
@@ -255,7 +242,9 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
             return json.loads((run_dir / "summary.json").read_text())
-        _check_continuable(run_dir, progress, checkpoint)
+        problem = continuation_problem(run_dir, checkpoint)
+        if problem:
+            raise ConfigError(f"resume: {run_dir} {problem}")
         log.info("continuing %s past its %s stop (episode %d, frame %d)", run_dir, progress.stop_reason,
                  progress.episode, progress.frames)
     elif checkpoint and not budget_left(cfg.budget, progress.episode, progress.frames):
