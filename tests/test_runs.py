@@ -28,14 +28,14 @@ def test_runs_split_by_the_overrides_that_differ(tmp_path):
 
 
 def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(tmp_path):
-    for name, overrides in [("a", ["agent.lr=3e-4"]), ("b", ["seed=1"])]:
-        write_run(tmp_path, name, {"agent": {"lr": 3e-4}}, SOLVED, overrides)
+    for name, seed, overrides in [("a", 0, ["agent.lr=3e-4"]), ("b", 1, ["seed=1"])]:
+        write_run(tmp_path, name, {"seed": seed, "agent": {"lr": 3e-4}}, SOLVED, overrides)
     assert _groups(tmp_path) == {"": ["a", "b"]}
 
 
 def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
-    for name, precision in [("old", None), ("new", "fp32"), ("bf16", "bf16")]:
-        write_run(tmp_path, name, None if precision is None else {"perf": {"precision": precision}}, SOLVED,
+    for seed, (name, precision) in enumerate([("old", None), ("new", "fp32"), ("bf16", "bf16")]):
+        write_run(tmp_path, name, {"seed": seed, **({} if precision is None else {"perf": {"precision": precision}})}, SOLVED,
                   ["env=mountaincar"] + ([f"perf.precision={precision}"] if precision else []))
     assert _groups(tmp_path) == {"": ["new", "old"], "perf.precision=bf16": ["bf16"]}  # fp32: the default
 
@@ -74,3 +74,20 @@ def test_groups_split_by_env_reward_and_timing_and_name_themselves_in_one_line(t
     assert group_name(("MountainCar-v0", "intrinsic", "update", "agent.lr=0.001")) == \
         "MountainCar-v0 intrinsic update agent.lr=0.001"
     assert group_name(keys[0]) == "Acrobot-v1 sum update"
+
+
+def test_a_seed_run_twice_in_a_group_counts_once_keeping_the_finished_run(tmp_path, caplog):
+    write_run(tmp_path / "sweep1", "0", {"seed": 3}, run_summary(False, 5, 50, stop="interrupted"))
+    write_run(tmp_path / "sweep2", "0", {"seed": 3}, SOLVED)
+    write_run(tmp_path / "sweep3", "0", {"seed": 3})
+    write_run(tmp_path / "sweep3", "1", {"seed": 4}, SOLVED)
+    (runs,) = group_runs(collect_runs([tmp_path])).values()
+    assert sorted(record.name for record in runs) == ["sweep2/0", "sweep3/1"]
+    assert "2 runs repeat a seed" in caplog.text and "sweep1/0 (seed 3; kept sweep2/0)" in caplog.text
+
+
+def test_of_two_unfinished_runs_of_a_seed_the_one_furthest_along_counts(tmp_path):
+    write_run(tmp_path / "a", "0", {"seed": 3}, run_summary(False, 9, 900, stop="interrupted"))
+    write_run(tmp_path / "b", "0", {"seed": 3}, run_summary(False, 5, 500, stop="interrupted"))
+    (runs,) = group_runs(collect_runs([tmp_path])).values()
+    assert [record.name for record in runs] == ["a/0"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
 
 __all__ = ["GroupKey", "RunRecord", "collect_runs", "group_name", "group_runs"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -199,7 +202,9 @@ def group_runs(records: list[RunRecord]) -> dict[GroupKey, list[RunRecord]]:
 
     Each group's fourth field is ``key=value, ...`` for those keys where the run's value is
     not the default of its config groups, so runs of one setting form one group whichever
-    dirs they sit in (one Hydra multirun dir can hold several groups).
+    dirs they sit in (one Hydra multirun dir can hold several groups). A seed found twice in a
+    group (a copied run dir, a re-launch that started afresh elsewhere) counts once: the finished
+    run is kept, else the one furthest along, else the first found; a warning names the others.
 
     Example:
         >>> group_runs([])
@@ -209,7 +214,23 @@ def group_runs(records: list[RunRecord]) -> dict[GroupKey, list[RunRecord]]:
     groups: dict[GroupKey, list[RunRecord]] = defaultdict(list)
     for record in records:
         groups[(record.env, record.reward, record.timing, _label(record, differing))].append(record)
-    return dict(groups)
+    return {key: _one_per_seed(key, runs) for key, runs in groups.items()}
+
+
+def _one_per_seed(key: GroupKey, runs: list[RunRecord]) -> list[RunRecord]:
+    def rank(record: RunRecord) -> tuple[bool, int]:
+        return record.finished, record.summary["frames"] if record.summary else 0
+
+    kept: dict[int, RunRecord] = {}
+    for record in runs:
+        if record.seed not in kept or rank(record) > rank(kept[record.seed]):
+            kept[record.seed] = record
+    left_out = [record for record in runs if kept[record.seed] is not record]
+    if left_out:
+        log.warning("%s: %d runs repeat a seed another run of the group has and are left out: %s",
+                    group_name(key), len(left_out),
+                    ", ".join(f"{record.name} (seed {record.seed}; kept {kept[record.seed].name})" for record in left_out))
+    return [record for record in runs if kept[record.seed] is record]
 
 
 def group_name(key: tuple[str, ...]) -> str:
