@@ -7,7 +7,7 @@ from tensordict.nn import TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, Categorical, OneHot
-from torchrl.envs import GymEnv
+from torchrl.envs import GymEnv, SerialEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
@@ -206,6 +206,18 @@ def test_actor_and_exploration_drive_a_collector(categorical):
     collector.shutdown()
     assert len(batches) == 2
     assert env.action_spec.is_in(batches[0]["action"])
+
+
+@pytest.mark.parametrize("composite", [True, False])
+def test_actor_and_exploration_take_a_batched_envs_action_spec(composite):
+    env = SerialEnv(2, lambda: GymEnv("CartPole-v1"))  # its action spec has the env's batch dim: [2, 2]
+    env.set_seed(0)
+    spec = env.full_action_spec if composite else env.action_spec
+    actor = DuelingQValueActor(DuelingQNetwork(4, 2, num_heads=2, hidden=(16,)), spec)
+    for policy in (actor, actor.exploring(BoltzmannExploration(spec))):
+        rollout = env.rollout(5, policy)
+        assert rollout["action"].shape == (2, 5, 2) and env.action_spec.is_in(rollout["action"][:, 0])
+    env.close()
 
 
 @pytest.mark.parametrize("num_heads", [1, 2])

@@ -33,6 +33,9 @@ def _discrete_action_spec(action_spec: TensorSpec, action_key: NestedKey) -> Ten
             "action_spec must be a discrete spec (OneHot or Categorical); got "
             f"{type(action_spec).__name__}. DQN needs a Discrete gymnasium action space."
         )
+    event_dims = 1 if isinstance(action_spec, OneHot) else 0
+    while action_spec.ndim > event_dims:  # a batched env's spec: one sample's is the same at every index
+        action_spec = action_spec[0]
     return action_spec
 
 
@@ -139,7 +142,8 @@ class DuelingQValueActor(TensorDictSequential):
     Args:
         network: the Q-network.
         action_spec: the env's action spec (``OneHot`` or ``Categorical``; a
-            ``Composite`` is looked up at ``action_key``).
+            ``Composite`` is looked up at ``action_key``; a batched env's leading
+            batch dims are dropped).
         in_keys: the observation key(s) fed to the network.
         beta: weight of the intrinsic head (two-head networks only).
         action_key: where the action is written.
