@@ -13,7 +13,10 @@ actions, seeded) and reports the share of Q-values outside the range widened by
 ``--margin`` of its width on both sides (so that a fitted network's small misses do
 not count), and their extremes. Per cell (the report's groups) it counts solved and
 unsolved runs and how many of each are out of range (more than ``--tolerance`` of their
-Q-values outside).
+Q-values outside). Each run's result is cached in its dir as ``value_bounds.json`` (committed with the
+run's summary, unlike ``last.pt``), so a run measured once stays in the table on a clone without
+its checkpoint; a cache taken with other ``--episodes`` or ``--margin``, or before the run trained
+further, is measured again where ``last.pt`` is at hand and left out otherwise.
 
 Example:
     python benchmarks/value_bounds.py benchmarks/results/runs/cartpole-intrinsic-update
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import statistics
 from pathlib import Path
 
@@ -39,6 +43,8 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "value_bounds.md"
 #: Seed of the probe episodes, apart from training and evaluation seeds.
 PROBE_SEED = 2_000_003
+#: Per-run cache of :func:`q_range`, with the settings it was taken with.
+CACHE = "value_bounds.json"
 
 
 @functools.lru_cache(maxsize=None)
@@ -62,13 +68,31 @@ def q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float]
             "outside": outside.float().mean().item()}
 
 
+def cached_q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float] | None:
+    """:func:`q_range` from the run's ``value_bounds.json`` when taken with these settings at the frame the
+    run ended (not before a resume trained it further), else measured (and cached) where the run has its
+    ``last.pt``; ``None`` when it has neither."""
+    cache = record.path / CACHE
+    settings = {"episodes": episodes, "margin": margin, "run_frames": record.summary["frames"]}
+    cached = json.loads(cache.read_text()) if cache.is_file() else {}
+    if all(cached.get(key) == value for key, value in settings.items()):
+        return cached
+    if not (record.path / "last.pt").is_file():
+        return None
+    result = {**settings, **q_range(record, episodes, margin)}
+    cache.write_text(json.dumps(result) + "\n")
+    return result
+
+
 def probe(records: list[RunRecord], episodes: int, margin: float) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:
-    """Cell name -> [(record, :func:`q_range`)] for the finished intrinsic-only runs with a ``last.pt``."""
+    """Cell name -> [(record, :func:`cached_q_range`)] for the finished intrinsic-only runs measured now or before."""
     cells: dict[str, list] = {}
     for key, runs in group_runs(records).items():
         for record in runs:
-            if record.finished and record.reward == "intrinsic" and (record.path / "last.pt").is_file():
-                cells.setdefault(group_name(key), []).append((record, q_range(record, episodes, margin)))
+            if record.finished and record.reward == "intrinsic":
+                q = cached_q_range(record, episodes, margin)
+                if q is not None:
+                    cells.setdefault(group_name(key), []).append((record, q))
     return cells
 
 
@@ -111,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
              f"random-action episodes of probe states per env; out of range: more than {100 * args.tolerance:g}% "
              f"of a run's Q-values on them outside [0, B] widened by {100 * args.margin:g}% of B on both sides, "
              "B = max_reward / (1 - gamma_intrinsic)). Finished "
-             "`reward=intrinsic` runs with a `last.pt` (the end of training: the win or the budget).",
+             "`reward=intrinsic` runs, each measured on its `last.pt` (the end of training: the win or the budget) "
+             f"or read from its `{CACHE}` where that checkpoint is gone.",
              "", *table(cells, args.tolerance), ""]
     args.out.write_text("\n".join(lines))
     print("\n".join(lines))

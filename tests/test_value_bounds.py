@@ -62,6 +62,24 @@ def test_the_file_lists_each_run(value_bounds, tmp_path):
     assert "| cell/seed0 | yes | 10 | 700 | 700 | 100.0% |" in out.read_text()
 
 
+def test_a_run_measured_once_keeps_its_row_without_its_checkpoint(value_bounds, tmp_path):
+    path = _run(tmp_path, 0, 700.0, solved=True)
+    value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
+    (path / "last.pt").unlink()  # a clone: the checkpoint is not committed, value_bounds.json is
+    cells = value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
+    assert [(record.seed, q["max"], q["outside"]) for record, q in cells[CELL]] == [(0, pytest.approx(700.0), 1.0)]
+    assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=3, margin=0.1) == {}  # other settings
+
+
+def test_a_run_trained_further_since_its_cache_is_measured_again(value_bounds, tmp_path):
+    path = _run(tmp_path, 0, 700.0, solved=False)
+    value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
+    summary = json.loads((path / "summary.json").read_text())
+    (path / "summary.json").write_text(json.dumps({**summary, "frames": 400}))  # resumed under a larger budget
+    (path / "last.pt").unlink()
+    assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1) == {}
+
+
 def test_bad_arguments_are_named(value_bounds, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         value_bounds.main([str(tmp_path), "--margin", "-1"])
