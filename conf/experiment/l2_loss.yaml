@@ -4,7 +4,7 @@
 #   python run.py +experiment=l2_loss env=cartpole
 #   python run.py "+experiment=[update_window,l2_loss]" env=cartpole   # with forgetting reward statistics
 # On CartPole the paper's agent lets its Q-values leave [0, 6 / (1 - gamma)] = [0, 600], the only range its
-# rewards allow (every unsolved run in benchmarks/results/value_bounds.md). With the squared loss, on the same
+# rewards allow (17 of the 18 unsolved runs in benchmarks/results/value_bounds.md). With the squared loss, on the same
 # 10 seeds: timing=update 10/10 (smooth L1 8/10), timing=stored 10/10 (5/10), with novelty.stats_window=25600
 # 10/10 (1/7 of seeds 0-5, 7) (benchmarks/results/paper_tables.md). Not for Acrobot: 1/2 there (smooth L1 20/20).
 # Why: smooth L1 stops each sample's gradient growing at a TD error of 1 (log-cosh too). Moving that cap to 10
