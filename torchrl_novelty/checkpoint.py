@@ -179,10 +179,9 @@ def buffer_dirs(run_dir: str | os.PathLike) -> list[Path]:
 def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> str | None:
     """Why the run in ``run_dir``, stopped by its budget, cannot go on under a larger one; ``None`` if it can.
 
-    The reason reads on from the run dir's name: ``f"{run_dir} {problem}"``.
-
     A run continues only from an episode's end (a cap that fell mid-episode lost what the rest of
-    that episode would have been) and with the replay buffer its ``last.pt`` names.
+    that episode would have been) and with the replay buffer its ``last.pt`` names. The reason reads
+    on from the run dir's name: ``f"{run_dir} {problem}"``.
 
     Args:
         run_dir: the run's directory.
