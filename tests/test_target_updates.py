@@ -43,6 +43,18 @@ def test_the_updates_follow_the_loss_through_a_later_cast():
     torch.testing.assert_close(target, source.detach() - 0.5)
 
 
+def test_the_updates_follow_the_loss_through_a_load_state_dict_with_assign():
+    loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
+    updater = ForeachSoftUpdate(loss_fn, tau=0.5)
+    loss_fn.load_state_dict({key: value + 1.0 for key, value in loss_fn.state_dict().items()}, assign=True)
+    with torch.no_grad():  # new leaves, and the online ones move: TorchRL's SoftUpdate would update the old ones
+        loss_fn.value_network_params.apply(lambda p: p.add_(2.0))
+    updater.step()
+    source = loss_fn.value_network_params["module", "trunk", "0", "bias"]
+    target = loss_fn.target_value_network_params["module", "trunk", "0", "bias"]
+    torch.testing.assert_close(target, source.detach() - 1.0)
+
+
 @pytest.mark.parametrize("tau", [-0.1, 1.5])
 def test_a_tau_outside_0_1_is_refused(tau):
     loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")

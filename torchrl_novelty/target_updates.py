@@ -16,7 +16,9 @@ class ForeachSoftUpdate(SoftUpdate):
     walks its parameter tensordicts in Python at every step; with one step per env
     frame that costs several times the arithmetic. This one keeps flat lists of
     the source and target tensors and calls ``torch._foreach_lerp_`` once; they
-    follow the loss through a later ``.to(device)`` or cast, as ``SoftUpdate`` does.
+    follow the loss through a later ``.to(device)`` or cast, as ``SoftUpdate`` does, and
+    through a ``load_state_dict(assign=True)``, which ``SoftUpdate`` does not (it goes on
+    updating the tensors the loss no longer holds; so does any optimizer built before it).
 
     Args:
         loss_module: a loss with target parameters (e.g. :class:`~torchrl_novelty.objectives.DualRewardDQNLoss`).
@@ -41,12 +43,26 @@ class ForeachSoftUpdate(SoftUpdate):
 
     def __init__(self, loss_module: LossModule, *, tau: float) -> None:
         super().__init__(loss_module, tau=tau)
+        self._bind()
+
+    def _bind(self) -> None:
+        """Takes the loss's source and target leaves as they are now."""
+        self._sources = self._targets = None  # SoftUpdate's cached views, rebuilt from the loss on next use
         keys = list(self._sources.keys(True, True))
         # The leaves themselves, not their .data: a later loss.to(...) or cast swaps the leaves' data in place.
         self._source_leaves = [self._sources.get(key) for key in keys]
         self._target_leaves = [self._targets.get(("target_" + key[0], *key[1:])) for key in keys]
+        self._probe = keys[0]
+
+    def _rebound(self) -> bool:
+        """Whether the loss holds new leaves (``load_state_dict(assign=True)`` replaces every one)."""
+        name, *rest = self._probe
+        return (getattr(self.loss_module, name).get(tuple(rest)) is not self._source_leaves[0]
+                or getattr(self.loss_module, "target_" + name).get(tuple(rest)) is not self._target_leaves[0])
 
     @torch.no_grad()
     def step(self) -> None:
         """Moves every target parameter ``tau`` of the way to its source."""
+        if self._rebound():
+            self._bind()
         torch._foreach_lerp_(self._target_leaves, self._source_leaves, 1 - self.eps)  # SoftUpdate's weight
