@@ -204,6 +204,27 @@ def test_targets_follow_the_target_params_through_a_load_a_cast_and_a_deepcopy()
     torch.testing.assert_close(out["loss"], torch.tensor(((0.0 - 2.8) ** 2 + (5.0 + 1.0) ** 2) / 2, dtype=torch.float64))
 
 
+@pytest.mark.parametrize("how", ["deepcopy", "assigning load"])
+def test_the_loss_trains_its_own_parameters_after_a_deepcopy_or_an_assigning_load(how):
+    loss_fn = _loss("extrinsic", Q_EXT)
+    if how == "deepcopy":  # Q(s0, 1) = 2, Q(s1, 0) = 3; y0 = 1 + 0.9 * max Q(s1, .) = 3.7
+        loss_fn, predictions, targets = copy.deepcopy(loss_fn), [2.0, 3.0], [3.7, -1.0]
+    else:  # the loaded table, online and target: y0 = 1 + 0.9 * 5 = 5.5
+        loss_fn.load_state_dict(_loss("extrinsic", [[0.0, 0.0], [5.0, 0.0]]).state_dict(), assign=True)
+        predictions, targets = [0.0, 5.0], [5.5, -1.0]
+    _check(loss_fn, _batch(), predictions, targets)["loss"].backward()
+    assert all(p.grad is not None for p in loss_fn.parameters())  # what an optimizer over the loss holds
+
+
+def test_an_actor_whose_parameters_were_replaced_behind_the_loss_is_refused():
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
+    loss_fn = DualRewardDQNLoss(actor, "extrinsic")
+    other = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
+    actor.load_state_dict(other.state_dict(), assign=True)
+    with pytest.raises(RuntimeError, match="replaced after the loss was built .* assign=True"):
+        loss_fn(_batch())
+
+
 def test_gradients_reach_the_online_network_only():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
     loss_fn = DualRewardDQNLoss(actor, "extrinsic")

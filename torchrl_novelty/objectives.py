@@ -211,6 +211,38 @@ class DualRewardDQNLoss(LossModule):
         # instead of being swapped in with to_module at every forward (~0.1 ms each).
         self.__dict__["_target_value_network"] = copy.deepcopy(q_network)
         self._probe_key = next(iter(TensorDict.from_module(q_network).keys(True, True)))
+        self.__dict__["_bound_leaf"] = self.value_network_params.get(self._probe_key)
+
+    def _module_leaf(self, network: torch.nn.Module) -> torch.Tensor:
+        for name in self._probe_key:
+            network = getattr(network, name)
+        return network
+
+    @property
+    def online_value_network(self) -> TensorDictModule:
+        """The value network, running with ``value_network_params`` (the tensors ``parameters()`` yields).
+
+        They are its own tensors; after a deepcopy or a ``load_state_dict(assign=True)`` of the loss,
+        which give ``value_network_params`` new tensors, they are bound to it again.
+
+        Raises:
+            RuntimeError: the network's parameters were replaced behind the loss (a
+                ``load_state_dict(assign=True)`` on the actor): the loss would train tensors the actor no
+                longer uses.
+        """
+        network, params = self.value_network, self.value_network_params
+        leaf = params.get(self._probe_key)
+        module_leaf = self._module_leaf(network)
+        if module_leaf is not leaf:
+            if leaf is self.__dict__["_bound_leaf"]:
+                raise RuntimeError(
+                    "DualRewardDQNLoss: the value network's parameters were replaced after the loss was built "
+                    "(a load_state_dict(..., assign=True) on the actor?), so the loss would train tensors the actor "
+                    "no longer uses; load without assign=True, or into the loss, or build the loss again"
+                )
+            params.to_module(network)
+            self.__dict__["_bound_leaf"] = leaf
+        return network
 
     @property
     def target_value_network(self) -> TensorDictModule:
@@ -222,10 +254,7 @@ class DualRewardDQNLoss(LossModule):
         """
         params = self.target_value_network_params  # TorchRL warns here if no updater is associated
         network = self.__dict__["_target_value_network"]
-        bound = network
-        for name in self._probe_key:
-            bound = getattr(bound, name)
-        if bound.data_ptr() != params.get(self._probe_key).data_ptr():
+        if self._module_leaf(network).data_ptr() != params.get(self._probe_key).data_ptr():
             params.to_module(network)
         return network
 
@@ -268,7 +297,6 @@ class DualRewardDQNLoss(LossModule):
         return q.gather(-1, action.long().unsqueeze(-1))
 
     def _run(self, network: TensorDictModule, tensordict: TensorDictBase) -> list[torch.Tensor]:
-        # value_network_params are value_network's own tensors, so it runs as it is
         tensordict = network(tensordict.select(*network.in_keys, strict=False))
         return [q.float() for q in self._q_heads(tensordict)]  # fp32 targets under a bf16 autocast
 
@@ -311,12 +339,12 @@ class DualRewardDQNLoss(LossModule):
         next_td = tensordict.get("next")
         q_taken = [
             self._take(q, tensordict.get(keys.action))
-            for q in self._run(self.value_network, tensordict)
+            for q in self._run(self.online_value_network, tensordict)
         ]
         self._check_shapes(next_td, q_taken[0].shape)
         with torch.no_grad():
             target_heads = self._run(self.target_value_network, next_td)
-            selector = self._run(self.value_network, next_td) if self.double_dqn else target_heads
+            selector = self._run(self.online_value_network, next_td) if self.double_dqn else target_heads
             next_action = self._combined(selector).argmax(dim=-1, keepdim=True)
             terminated = next_td.get(keys.terminated)
             targets = [
