@@ -81,6 +81,13 @@ def test_extrinsic_target_bootstraps_unless_terminated():
     torch.testing.assert_close(batch["td_error"], torch.tensor([[1.7], [4.0]]))
 
 
+@pytest.mark.parametrize("dtype", [torch.int64, torch.uint8, torch.float32])
+def test_a_terminated_flag_of_another_dtype_discounts_as_a_bool_one(dtype):
+    batch = _batch()
+    batch["next", "terminated"] = batch["next", "terminated"].to(dtype)  # ~1 is -2 as int64, 254 as uint8
+    _check(_loss("extrinsic", Q_EXT), batch, [2.0, 3.0], [3.7, -1.0])
+
+
 def test_truncated_transition_bootstraps():
     batch = _batch(terminated=(False, False), truncated=(False, True))
     # row 1: a* = argmax Q(s0) = 1 -> y = -1 + 0.9 * 2 = 0.8
@@ -239,6 +246,17 @@ def test_one_hot_actions_give_the_same_loss_as_indices():
     batch = _batch()
     batch["action"] = torch.nn.functional.one_hot(batch["action"], 2)
     torch.testing.assert_close(one_hot(batch)["loss"], categorical)
+
+
+@pytest.mark.parametrize("action_space, action, match", [
+    ("one-hot", torch.tensor([1, 0]), r"has shape \(2,\); expected \(2, 2\) for action_space='one-hot'"),
+    ("categorical", torch.eye(2)[[1, 0]], r"has shape \(2, 2\); expected \(2,\) or \(2, 1\)"),
+])
+def test_actions_of_the_other_encoding_are_refused(action_space, action, match):
+    batch = _batch()
+    batch["action"] = action  # as many transitions as actions: the one-hot product would broadcast silently
+    with pytest.raises(ValueError, match=match):
+        _loss("extrinsic", Q_EXT, action_space=action_space)(batch)
 
 
 def test_set_keys_remaps_the_reward():

@@ -290,6 +290,15 @@ class DualRewardDQNLoss(LossModule):
         return heads[0] if len(heads) == 1 else heads[0] + self.beta * heads[1]
 
     def _take(self, q: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        batch, n_actions = tuple(q.shape[:-1]), q.shape[-1]
+        expected = [(*batch, n_actions)] if self.action_space == "one-hot" else [batch, (*batch, 1)]
+        if tuple(action.shape) not in expected:
+            other = "categorical" if self.action_space == "one-hot" else "one-hot"
+            raise ValueError(
+                f"DualRewardDQNLoss: {self.tensor_keys.action!r} has shape {tuple(action.shape)}; expected "
+                f"{' or '.join(map(str, expected))} for action_space={self.action_space!r} ({n_actions} actions); "
+                f"{other} actions need a loss built with action_space={other!r}"
+            )
         if self.action_space == "one-hot":
             return (q * action.to(q.dtype)).sum(-1, keepdim=True)
         if action.ndim == q.ndim:
@@ -302,7 +311,7 @@ class DualRewardDQNLoss(LossModule):
 
     def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor):
         keys = self.tensor_keys
-        not_terminated = (~terminated).to(torch.get_default_dtype())
+        not_terminated = (~terminated.bool()).to(torch.get_default_dtype())  # an int or float 0/1 flag too
         if self.mode == "extrinsic":
             return [(next_td.get(keys.reward), self.gamma * not_terminated)]
         if self.mode == "intrinsic":
