@@ -317,6 +317,17 @@ def test_dual_mode_takes_beta_from_the_actor_and_refuses_another():
         DualRewardDQNLoss(actor, "dual", beta=1.0)
 
 
+def test_dual_mode_follows_the_actors_beta_when_it_changes():
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, num_heads=2), Categorical(2), beta=0.1)
+    loss_fn = DualRewardDQNLoss(actor, "dual")
+    actor.beta = 2.0  # e.g. a schedule on the actor: the loss's next action must be picked the same way
+    assert loss_fn.beta == 2.0
+    loss_fn.beta = 0.3
+    assert actor.beta == 0.3 and actor.module[1].module.beta == 0.3
+    with pytest.raises(ValueError, match="beta must be >= 0; got -1"):
+        loss_fn.beta = -1
+
+
 @pytest.mark.parametrize("key", [("next", "reward"), ("next", "intrinsic_reward"), ("next", "terminated")])
 def test_a_reward_or_terminated_without_the_trailing_dim_is_refused(key):
     batch = _batch()

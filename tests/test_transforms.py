@@ -230,6 +230,21 @@ def test_an_empty_batch_leaves_the_stats_and_later_rewards_finite():
     assert t.intrinsic_reward(torch.tensor([[4.0]])).isfinite().all()
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_non_finite_error_gets_a_nan_reward_and_stays_out_of_the_stats(bad):
+    t = NoveltyReward(FixedNovelty())
+    t.intrinsic_reward(torch.tensor([[1.0], [3.0]]))
+    reward = t.intrinsic_reward(torch.tensor([[bad], [2.0]]))  # a NaN observation, a diverged detector
+    assert reward[0].isnan() and reward[1].isfinite()
+    assert int(t.count) == 3 and t.mean.item() == 2.0
+    assert t.intrinsic_reward(torch.tensor([[4.0]])).isfinite().all()
+
+
+def test_a_single_key_may_be_given_as_a_string():
+    t = NoveltyReward(FixedNovelty(), in_keys="obs", out_keys="bonus")
+    assert t.in_keys == ["obs"] and t.out_keys == ["bonus"]
+
+
 def test_a_cast_reaches_the_detector_and_leaves_the_stats_float64():
     torch.manual_seed(0)
     t = NoveltyReward(AutoEncoder(3)).to(torch.bfloat16)

@@ -199,6 +199,8 @@ class DualRewardDQNLoss(LossModule):
         self.mode = mode
         self.gamma = _check_gamma("gamma", gamma)
         self.gamma_intrinsic = _check_gamma("gamma_intrinsic", gamma_intrinsic)
+        # dual mode: the actor combines the heads when acting, so its beta is the loss's, kept in one place
+        self.__dict__["_acting"] = value_network if mode == "dual" and network_beta is not None else None
         self.beta = float(beta)
         self.double_dqn = bool(double_dqn)
         self.loss_function = loss_function
@@ -217,6 +219,22 @@ class DualRewardDQNLoss(LossModule):
         for name in self._probe_key:
             network = getattr(network, name)
         return network
+
+    @property
+    def beta(self) -> float:
+        """Weight of the intrinsic reward (``sum``) or head (``dual``); in ``dual`` mode with a
+        :class:`~torchrl_novelty.modules.DuelingQValueActor` it is the actor's, set here or there."""
+        acting = self.__dict__["_acting"]
+        return acting.beta if acting is not None else self._beta
+
+    @beta.setter
+    def beta(self, value: float) -> None:
+        if not value >= 0:
+            raise ValueError(f"beta must be >= 0; got {value!r}")
+        acting = self.__dict__["_acting"]
+        if acting is not None:
+            acting.beta = value
+        self._beta = float(value)
 
     @property
     def online_value_network(self) -> TensorDictModule:

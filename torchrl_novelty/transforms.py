@@ -47,10 +47,14 @@ class NoveltyReward(Transform):
     works in two places (the paper's Table 4):
 
     - inside an env (:class:`~torchrl.envs.TransformedEnv`, ``Compose``, batched
-      envs): the reward is computed at collection time and stored with the data;
+      envs): the reward is computed at collection time and stored with the data. Around a
+      batched env, ``TransformedEnv(ParallelEnv(n, make_env), transform)``: a transform
+      inside ``make_env`` runs as a copy in each worker process, which the training
+      of the detector in the main process never reaches;
     - appended to a replay buffer: ``forward`` recomputes ``("next", out_key)``
       from ``("next", in_key)`` with the current detector on every sampled batch.
-      Use ``t.clone()`` to get a second transform sharing the detector and stats.
+      Use ``t.clone()`` to get a second transform sharing the detector and stats
+      (not :meth:`freeze`: each transform has its own switch).
 
     In both places the statistics are updated with each batch of errors, unless
     :meth:`freeze` was called. TorchRL puts transforms in ``eval()`` mode inside
@@ -99,7 +103,7 @@ class NoveltyReward(Transform):
                 "detector must have a novelty(obs) method (see torchrl_novelty.detectors); "
                 f"got {type(detector).__name__}"
             )
-        in_keys, out_keys = list(in_keys), list(out_keys)
+        in_keys, out_keys = ([keys] if isinstance(keys, str) else list(keys) for keys in (in_keys, out_keys))
         if len(in_keys) != 1 or len(out_keys) != 1:
             raise ValueError(
                 f"NoveltyReward takes exactly one in_key and one out_key; got in_keys={in_keys}, "
@@ -172,15 +176,22 @@ class NoveltyReward(Transform):
             obs: observations of shape ``[*B, n_features]``.
 
         Returns:
-            the rewards, shape ``[*B, 1]``, in ``[0, max_reward]``.
+            the rewards, shape ``[*B, 1]``, in ``[0, max_reward]``; NaN where the error is not finite
+            (a NaN or inf observation, a diverged detector), whose errors the statistics leave out.
         """
         err = self.detector.novelty(obs.to(self._detector_dtype()))
-        if not self._frozen and err.numel():  # an empty batch would make the mean NaN for good
-            if self.stats_window is not None:
-                self.stats.count.clamp_(max=self.stats_window)
-            self.stats.update(err)
+        finite = err.isfinite()
+        all_finite = bool(finite.all())
+        if not self._frozen:
+            counted = err if all_finite else err[finite]  # a NaN or inf error would poison the mean for good
+            if counted.numel():  # so would an empty batch
+                if self.stats_window is not None:
+                    self.stats.count.clamp_(max=self.stats_window)
+                self.stats.update(counted)
         sigma = self.stats.var.sqrt().clamp_min(self.eps)
         reward = ((err - self.stats.mean) / sigma).clamp(0.0, self.max_reward)
+        if not all_finite:
+            reward = reward.masked_fill(~finite, float("nan"))
         return reward.to(err.dtype)
 
     def _detector_dtype(self) -> torch.dtype:
