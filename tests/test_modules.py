@@ -73,6 +73,15 @@ def test_bad_network_arguments_name_the_parameter(kwargs, match):
         DuelingQNetwork(**args)
 
 
+def test_observations_of_another_size_are_refused_and_of_another_dtype_cast():
+    net = DuelingQNetwork(4, 2, hidden=(8,))
+    with pytest.raises(ValueError, match=r"expects observations of 4 features \(shape \[\*B, 4\]\); got shape \(3, 5\)"):
+        net(torch.zeros(3, 5))
+    obs = torch.randn(3, 4)
+    torch.testing.assert_close(net(obs.double()), net(obs))  # a float64 env's observations
+    assert net(torch.ones(3, 4, dtype=torch.int64)).dtype == torch.float32
+
+
 # --- DuelingQValueActor ---------------------------------------------------------------------
 
 
@@ -188,6 +197,14 @@ def test_schedule_is_in_state_dict():
 def test_bad_schedule_names_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):
         BoltzmannExploration(Categorical(2), **kwargs)
+
+
+@pytest.mark.parametrize("frames", [-5, 0.5, True])
+def test_a_step_of_other_than_a_whole_non_negative_number_of_frames_is_refused(frames):
+    explore = BoltzmannExploration(Categorical(2))
+    with pytest.raises(ValueError, match=f"frames must be an integer >= 0; got {frames!r}"):
+        explore.step(frames)
+    assert int(explore.frames) == 0 and explore.temperature.item() == 1.0
 
 
 def test_exploration_rejects_a_continuous_action_spec():

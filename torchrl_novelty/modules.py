@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 
 import torch
@@ -97,6 +98,7 @@ class DuelingQNetwork(nn.Module):
             layers += [nn.Linear(n_in, n_out), nn.ELU()]
         self.trunk = nn.Sequential(*layers)
         self.heads = nn.ModuleList(_DuelingHead(hidden[-1], n_actions) for _ in range(num_heads))
+        self.n_observations = n_observations
         self.n_actions = n_actions
         self.num_heads = num_heads
         for module in self.trunk.modules():
@@ -109,6 +111,12 @@ class DuelingQNetwork(nn.Module):
                 nn.init.zeros_(module.bias)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        if obs.shape[-1:] != (self.n_observations,):
+            raise ValueError(f"DuelingQNetwork expects observations of {self.n_observations} features "
+                             f"(shape [*B, {self.n_observations}]); got shape {tuple(obs.shape)}")
+        weight = self.trunk[0].weight
+        if obs.dtype != weight.dtype:  # float64 or integer observations (torch.autocast casts on its own)
+            obs = obs.to(weight.dtype)
         features = self.trunk(obs)
         if self.num_heads == 1:
             return self.heads[0](features)
@@ -305,7 +313,9 @@ class BoltzmannExploration(TensorDictModuleBase):
 
     def step(self, frames: int = 1) -> None:
         """Advances the schedule by ``frames`` env frames."""
-        self.frames += frames
+        if isinstance(frames, bool) or not hasattr(frames, "__index__") or frames < 0:  # int, numpy int, int tensor
+            raise ValueError(f"frames must be an integer >= 0; got {frames!r}")
+        self.frames += operator.index(frames)
         temperature = max(
             self.min_temperature, self.init_temperature - self.decay * int(self.frames)
         )
