@@ -336,6 +336,11 @@ def test_a_reward_or_terminated_without_the_trailing_dim_is_refused(key):
         _loss("sum", Q_EXT)(batch)
 
 
+def test_a_value_estimator_is_refused_with_where_the_discounts_go():
+    with pytest.raises(NotImplementedError, match=r"gamma=\.\.\., gamma_intrinsic=\.\.\."):
+        _loss("dual", Q_EXT, Q_INT).make_value_estimator(gamma=0.9)
+
+
 def test_missing_intrinsic_reward_names_the_key():
     batch = _batch()
     del batch["next", "intrinsic_reward"]

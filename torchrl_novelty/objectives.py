@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
@@ -278,6 +279,13 @@ class DualRewardDQNLoss(LossModule):
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
+
+    def make_value_estimator(self, value_type: Any = None, **hyperparams: Any) -> None:
+        """Refused: the loss computes its one-step targets itself, one per head (eq. 4/5)."""
+        raise NotImplementedError(
+            "DualRewardDQNLoss computes its one-step TD targets itself (one per reward head, eq. 4/5) and takes "
+            "no value estimator; set the discounts with DualRewardDQNLoss(..., gamma=..., gamma_intrinsic=...)"
+        )
 
     @property
     def in_keys(self) -> list[NestedKey]:
