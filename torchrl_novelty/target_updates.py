@@ -19,6 +19,8 @@ class ForeachSoftUpdate(SoftUpdate):
     follow the loss through a later ``.to(device)`` or cast, as ``SoftUpdate`` does, and
     through a ``load_state_dict(assign=True)``, which ``SoftUpdate`` does not (it goes on
     updating the tensors the loss no longer holds; so does any optimizer built before it).
+    Building it copies the online parameters into the target, as ``SoftUpdate`` does: build
+    it before loading a checkpoint's target parameters, not after.
 
     Args:
         loss_module: a loss with target parameters (e.g. :class:`~torchrl_novelty.objectives.DualRewardDQNLoss`).
