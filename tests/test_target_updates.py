@@ -58,5 +58,5 @@ def test_the_updates_follow_the_loss_through_a_load_state_dict_with_assign():
 @pytest.mark.parametrize("tau", [-0.1, 1.5])
 def test_a_tau_outside_0_1_is_refused(tau):
     loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
-    with pytest.raises(ValueError, match="between 0 and 1"):
+    with pytest.raises(ValueError, match=f"tau must be between 0 and 1; got {tau}"):
         ForeachSoftUpdate(loss_fn, tau=tau)

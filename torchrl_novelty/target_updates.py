@@ -44,6 +44,8 @@ class ForeachSoftUpdate(SoftUpdate):
     """
 
     def __init__(self, loss_module: LossModule, *, tau: float) -> None:
+        if not 0 <= tau <= 1:  # SoftUpdate's own message names its eps = 1 - tau
+            raise ValueError(f"tau must be between 0 and 1; got {tau!r}")
         super().__init__(loss_module, tau=tau)
         self._bind()
 
