@@ -341,6 +341,13 @@ def test_a_value_estimator_is_refused_with_where_the_discounts_go():
         _loss("dual", Q_EXT, Q_INT).make_value_estimator(gamma=0.9)
 
 
+def test_an_empty_batch_is_refused_rather_than_a_nan_loss():
+    with pytest.raises(ValueError, match=r"DualRewardDQNLoss: an empty batch \(batch size \(0,\)\)"):
+        _loss("extrinsic", Q_EXT)(_batch()[:0])
+    with pytest.raises(ValueError, match=r"NoveltyLoss: an empty batch \(observations of shape \(0, 2\)\)"):
+        NoveltyLoss(AutoEncoder(2))(TensorDict(observation=torch.zeros(0, 2), batch_size=[0]))
+
+
 def test_missing_intrinsic_reward_names_the_key():
     batch = _batch()
     del batch["next", "intrinsic_reward"]

@@ -370,6 +370,8 @@ class DualRewardDQNLoss(LossModule):
         missing = self._missing(tensordict)
         if missing:
             raise KeyError(f"DualRewardDQNLoss (mode {self.mode!r}) is missing keys {missing}")
+        if not tensordict.batch_size.numel():  # (TensorDict.numel() of an empty batch is 1)
+            raise ValueError(f"DualRewardDQNLoss: an empty batch (batch size {tuple(tensordict.batch_size)}) has no loss")
         keys = self.tensor_keys
         next_td = tensordict.get("next")
         q_taken = [
@@ -469,4 +471,6 @@ class NoveltyLoss(LossModule):
                 f"NoveltyLoss: key {self.tensor_keys.observation!r} not found; got keys "
                 f"{sorted(map(str, tensordict.keys(True, True)))}"
             )
+        if not obs.shape[:-1].numel():
+            raise ValueError(f"NoveltyLoss: an empty batch (observations of shape {tuple(obs.shape)}) has no loss")
         return TensorDict(loss_novelty=self.detector.loss(obs))
