@@ -123,7 +123,8 @@ class DuelingQNetwork(nn.Module):
         return tuple(head(features) for head in self.heads)
 
 
-def _check_beta(beta: float) -> float:
+def check_beta(beta: float) -> float:
+    """``beta`` as a float, refused unless ``>= 0`` (the actor's and the loss's weight of the intrinsic part)."""
     if not beta >= 0:
         raise ValueError(f"beta must be >= 0; got {beta!r}")
     return float(beta)
@@ -185,7 +186,7 @@ class DuelingQValueActor(TensorDictSequential):
                 f"the network has {network_actions} actions, the action spec {n_actions}; "
                 f"build it with n_actions={n_actions}"
             )
-        _check_beta(beta)
+        check_beta(beta)
         if num_heads == 2:
             modules = [
                 TensorDictModule(network, in_keys=list(in_keys), out_keys=list(HEAD_KEYS)),
@@ -216,7 +217,7 @@ class DuelingQValueActor(TensorDictSequential):
 
     @beta.setter
     def beta(self, value: float) -> None:
-        self._beta = _check_beta(value)
+        self._beta = check_beta(value)
         if self.num_heads == 2:
             self.module[1].module.beta = self._beta
 

@@ -15,7 +15,7 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
 from torchrl_novelty.detectors import NoveltyDetector
-from torchrl_novelty.modules import HEAD_KEYS
+from torchrl_novelty.modules import HEAD_KEYS, check_beta
 
 __all__ = ["DualRewardDQNLoss", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
 
@@ -167,8 +167,7 @@ class DualRewardDQNLoss(LossModule):
         network_beta = getattr(value_network, "beta", None)
         if beta is None:
             beta = 1.0 if network_beta is None else network_beta
-        if not beta >= 0:
-            raise ValueError(f"beta must be >= 0; got {beta!r}")
+        check_beta(beta)
         if mode == "dual" and network_beta is not None and beta != network_beta:
             raise ValueError(
                 f"beta={beta!r} differs from the value network's beta={network_beta!r}, which combines "
@@ -230,12 +229,11 @@ class DualRewardDQNLoss(LossModule):
 
     @beta.setter
     def beta(self, value: float) -> None:
-        if not value >= 0:
-            raise ValueError(f"beta must be >= 0; got {value!r}")
         acting = self.__dict__["_acting"]
-        if acting is not None:
+        if acting is not None:  # held by the actor only, so the two cannot differ
             acting.beta = value
-        self._beta = float(value)
+        else:
+            self._beta = check_beta(value)
 
     @property
     def online_value_network(self) -> TensorDictModule:
