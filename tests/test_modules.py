@@ -1,4 +1,5 @@
 import math
+import re
 
 import pytest
 import torch
@@ -199,10 +200,10 @@ def test_bad_schedule_names_the_parameter(kwargs, match):
         BoltzmannExploration(Categorical(2), **kwargs)
 
 
-@pytest.mark.parametrize("frames", [-5, 0.5, True])
+@pytest.mark.parametrize("frames", [-5, 0.5, True, torch.tensor(0.5), torch.tensor([1, 2]), torch.tensor(-1)])
 def test_a_step_of_other_than_a_whole_non_negative_number_of_frames_is_refused(frames):
     explore = BoltzmannExploration(Categorical(2))
-    with pytest.raises(ValueError, match=f"frames must be an integer >= 0; got {frames!r}"):
+    with pytest.raises(ValueError, match=re.escape(f"frames must be an integer >= 0; got {frames!r}")):
         explore.step(frames)
     assert int(explore.frames) == 0 and explore.temperature.item() == 1.0
 

@@ -211,6 +211,18 @@ def test_targets_follow_the_target_params_through_a_load_a_cast_and_a_deepcopy()
     torch.testing.assert_close(out["loss"], torch.tensor(((0.0 - 2.8) ** 2 + (5.0 + 1.0) ** 2) / 2, dtype=torch.float64))
 
 
+def test_a_loss_cast_to_float64_computes_its_td_errors_in_float64():
+    tiny = 2.0**-40  # lost in float32: 2 + tiny rounds to 2
+    loss_fn = _loss("extrinsic", Q_EXT).to(torch.float64)
+    with torch.no_grad():
+        loss_fn.value_network_params.flatten_keys()["module.tables.0"][0, 1] += tiny  # Q(s0, 1) = 2 + tiny
+    batch = _batch().apply(lambda t: t.double() if t.is_floating_point() else t)
+    loss_fn(batch)
+    one, gamma, three = (torch.tensor(x, dtype=torch.float64) for x in (1.0, 0.9, 3.0))
+    expected = (torch.tensor(2.0 + tiny, dtype=torch.float64) - (one + gamma * three)).abs()
+    torch.testing.assert_close(batch["td_error"][0, 0], expected, rtol=0, atol=0)
+
+
 @pytest.mark.parametrize("how", ["deepcopy", "assigning load"])
 def test_the_loss_trains_its_own_parameters_after_a_deepcopy_or_an_assigning_load(how):
     loss_fn = _loss("extrinsic", Q_EXT)

@@ -254,6 +254,24 @@ def test_a_cast_reaches_the_detector_and_leaves_the_stats_float64():
     assert t.stats.mean.dtype == torch.float64 and int(t.count) == 300
 
 
+@pytest.mark.parametrize("compose", [False, True])
+def test_casting_the_transform_in_an_env_recasts_the_reward_spec(compose):
+    transform = _make_transform()
+    env = TransformedEnv(GymEnv("CartPole-v1"), Compose(transform) if compose else transform)
+    assert env.reward_spec["intrinsic_reward"].dtype == torch.float32  # the specs are built and cached
+    transform.to(torch.float64)
+    assert env.reward_spec["intrinsic_reward"].dtype == torch.float64
+    check_env_specs(env)
+
+
+def test_a_cast_in_a_replay_buffer_leaves_the_buffer_working():
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+    rb.append_transform(NoveltyReward(FixedNovelty()))
+    rb.transform[0].to(torch.float64)
+    rb.extend(_transitions(n_features=1))
+    assert rb.sample(4)["next", "intrinsic_reward"].dtype == torch.float64
+
+
 def test_frozen_stats_stay_put_and_unfreeze_resumes():
     env = _make_env()
     env.rollout(5)

@@ -7,6 +7,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +20,24 @@ import torch
 from torchrl.data import ReplayBuffer
 
 __all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint",
-           "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "RunDirInUse", "run_dir_lock"]
+           "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "Progress", "RunDirInUse",
+           "run_dir_lock"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
+
+
+@dataclass
+class Progress:
+    """Counters of a run, saved in every checkpoint (``dataclasses.asdict``)."""
+
+    episode: int = 0
+    frames: int = 0
+    updates: int = 0
+    wall_time: float = 0.0
+    stop_reason: str | None = None
+    #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
+    episode_end_frame: int = 0
 
 
 class CheckpointError(ValueError):
@@ -192,11 +207,11 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
         >>> continuation_problem("runs/seed2", {"progress": progress, "buffer": None}).split(";")[0]
         'stopped at frame 150000, 150 frames into episode 751'
     """
-    progress = checkpoint["progress"]
-    frames, episode_end = progress["frames"], progress.get("episode_end_frame", 0)
+    progress = Progress(**checkpoint["progress"])
+    frames, episode_end = progress.frames, progress.episode_end_frame
     if frames != episode_end:
         return (f"stopped at frame {frames}, {frames - episode_end} frames into episode "
-                f"{progress['episode'] + 1}; only a run stopped at an episode's end continues under a larger budget")
+                f"{progress.episode + 1}; only a run stopped at an episode's end continues under a larger budget")
     if buffer_dir(run_dir, checkpoint) is None:
         return "kept no replay buffer (written by an older version?); it cannot continue under a larger budget"
     return None

@@ -314,9 +314,13 @@ class BoltzmannExploration(TensorDictModuleBase):
 
     def step(self, frames: int = 1) -> None:
         """Advances the schedule by ``frames`` env frames."""
-        if isinstance(frames, bool) or not hasattr(frames, "__index__") or frames < 0:  # int, numpy int, int tensor
+        try:  # an int, a numpy int, a one-element integer tensor
+            count = None if isinstance(frames, bool) else operator.index(frames)
+        except TypeError:  # a float, a float tensor, a tensor of several elements
+            count = None
+        if count is None or count < 0:
             raise ValueError(f"frames must be an integer >= 0; got {frames!r}")
-        self.frames += operator.index(frames)
+        self.frames += count
         temperature = max(
             self.min_temperature, self.init_temperature - self.decay * int(self.frames)
         )

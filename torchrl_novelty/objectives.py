@@ -331,11 +331,12 @@ class DualRewardDQNLoss(LossModule):
 
     def _run(self, network: TensorDictModule, tensordict: TensorDictBase) -> list[torch.Tensor]:
         tensordict = network(tensordict.select(*network.in_keys, strict=False))
-        return [q.float() for q in self._q_heads(tensordict)]  # fp32 targets under a bf16 autocast
+        # at least fp32: fp32 targets under a bf16 autocast, fp64 ones for a loss cast to float64
+        return [q.to(torch.promote_types(q.dtype, torch.float32)) for q in self._q_heads(tensordict)]
 
-    def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor):
+    def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor, dtype: torch.dtype):
         keys = self.tensor_keys
-        not_terminated = (~terminated.bool()).to(torch.get_default_dtype())  # an int or float 0/1 flag too
+        not_terminated = (~terminated.bool()).to(dtype)  # an int or float 0/1 flag too
         if self.mode == "extrinsic":
             return [(next_td.get(keys.reward), self.gamma * not_terminated)]
         if self.mode == "intrinsic":
@@ -385,7 +386,7 @@ class DualRewardDQNLoss(LossModule):
             targets = [
                 reward + discount * q.gather(-1, next_action)
                 for (reward, discount), q in zip(
-                    self._rewards_and_gammas(next_td, terminated), target_heads
+                    self._rewards_and_gammas(next_td, terminated, target_heads[0].dtype), target_heads
                 )
             ]
         losses = [self._distance(q, y) for q, y in zip(q_taken, targets)]

@@ -26,8 +26,8 @@ from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import (CheckpointError, buffer_dir, continuation_problem, load_checkpoint,
-                                        run_dir_lock, save_checkpoint, save_resumable)
+from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, continuation_problem,
+                                        load_checkpoint, run_dir_lock, save_checkpoint, save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.signals import StopRequest
@@ -39,19 +39,6 @@ log = logging.getLogger(__name__)
 
 class NonFiniteError(RuntimeError):
     """A NaN or inf appeared in a reward or a loss; the message says where and when."""
-
-
-@dataclass
-class Progress:
-    """Counters of a run, saved in every checkpoint."""
-
-    episode: int = 0
-    frames: int = 0
-    updates: int = 0
-    wall_time: float = 0.0
-    stop_reason: str | None = None
-    #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
-    episode_end_frame: int = 0
 
 
 def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:

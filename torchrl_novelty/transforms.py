@@ -136,7 +136,17 @@ class NoveltyReward(Transform):
         finally:
             self._modules["stats"] = stats
         stats.to(fn(torch.zeros((), dtype=torch.float64, device=stats.mean.device)).device)
+        self._drop_env_specs()
         return self
+
+    def _drop_env_specs(self) -> None:
+        # The reward spec's dtype is the detector's: after a cast the env must build its specs again.
+        try:
+            env = self.container
+        except ValueError:  # appended to a replay buffer: there are no env specs
+            return
+        if env is not None:
+            env.empty_cache()
 
     @property
     def mean(self) -> torch.Tensor:
