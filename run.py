@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
 from torchrl_novelty.config import ConfigError, StopReason
+from torchrl_novelty.runs import saved_overrides
 from torchrl_novelty.train import NonFiniteError, train
 
 log = logging.getLogger("run")
@@ -66,10 +67,11 @@ def check_env_override(cfg: DictConfig, overrides: list[Override]) -> None:
                           f"use env=gym env.id={cfg.env.id} for gymnasium's threshold, or give env.threshold too")
 
 
-def ignored_on_resume(overrides: list[Override]) -> list[str]:
-    """The overrides a ``resume=<run dir>`` ignores: all but ``resume`` and ``budget.*``."""
+def ignored_on_resume(overrides: list[Override], saved: list[str]) -> list[str]:
+    """The overrides a resumed run ignores: all but ``resume``, ``budget.*`` and those it was started with."""
     return [override.input_line for override in overrides
-            if override.key_or_group != "resume" and not override.key_or_group.startswith("budget.")]
+            if override.key_or_group != "resume" and not override.key_or_group.startswith("budget.")
+            and override.input_line not in saved]
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
@@ -83,16 +85,20 @@ def main(cfg: DictConfig) -> float:
     """
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     sweep = HydraConfig.get().mode == RunMode.MULTIRUN
-    overrides = OverridesParser.create().parse_overrides(HydraConfig.get().overrides.task)
-    resuming = resumed_dir(cfg.get("resume")) is not None
-    ignored = ignored_on_resume(overrides) if resuming else []
+    task_overrides = list(HydraConfig.get().overrides.task)
+    overrides = OverridesParser.create().parse_overrides(task_overrides)
+    output_dir = Path(HydraConfig.get().runtime.output_dir)
+    resumed = resumed_dir(cfg.get("resume"))
+    if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
+        resumed = output_dir  # its overrides.yaml says what it was started with (Hydra has just rewritten .hydra/)
+    ignored = ignored_on_resume(overrides, saved_overrides(resumed)) if resumed else []
     if ignored:
         log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
                     " ".join(ignored))
     try:
-        if not resuming:  # a resumed run keeps its saved config: nothing to check
+        if not resumed:  # a resumed run keeps its saved config: nothing to check
             check_env_override(cfg, overrides)
-        summary = train(cfg, HydraConfig.get().runtime.output_dir, budget=budget_overrides(cfg, overrides))
+        summary = train(cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides)
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)
         if sweep:

@@ -11,7 +11,7 @@ from torchrl.data import Bounded, Categorical, OneHot
 from torchrl.envs import GymEnv, SerialEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
+from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor, NonFiniteActionValues
 
 
 @pytest.fixture(autouse=True)
@@ -206,6 +206,15 @@ def test_a_step_of_other_than_a_whole_non_negative_number_of_frames_is_refused(f
     with pytest.raises(ValueError, match=re.escape(f"frames must be an integer >= 0; got {frames!r}")):
         explore.step(frames)
     assert int(explore.frames) == 0 and explore.temperature.item() == 1.0
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_sampling_from_non_finite_action_values_names_them(bad):
+    explore = BoltzmannExploration(Categorical(2))
+    td = TensorDict({"action_value": torch.tensor([[0.0, 1.0], [bad, 0.0]])}, batch_size=[2])
+    with set_exploration_type(ExplorationType.RANDOM), pytest.raises(
+            NonFiniteActionValues, match="'action_value' holds NaN or inf values"):
+        explore(td)
 
 
 def test_exploration_rejects_a_continuous_action_spec():

@@ -94,6 +94,19 @@ def test_resume_names_the_overrides_it_ignores_and_logs_inside_the_run_dir(tmp_p
     assert "resume: ignoring agent.lr=1" in (session / "run.log").read_text() and not (tmp_path / "outputs").exists()
 
 
+def test_resume_auto_names_the_overrides_it_ignores_and_keeps_those_the_run_was_started_with(tmp_path):
+    run_dir = tmp_path / "run"
+    first = [*FAST, "resume=auto", f"hydra.run.dir={run_dir}"]
+    assert run_app(*first, "budget.max_episodes=1", cwd=tmp_path).returncode == 0
+    result = run_app(*first, "agent.lr=1", "budget.max_episodes=2", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    warning = next(line for line in (result.stdout + result.stderr).splitlines() if "resume: ignoring" in line)
+    assert warning.split("resume: ignoring ")[1].split(" (")[0] == "agent.lr=1"
+    assert "- agent.lr=1" in (run_dir / ".hydra" / "overrides.yaml").read_text()  # Hydra's, of this launch
+    started_with = [*FAST, "resume=auto", "budget.max_episodes=1"]  # (Hydra keeps hydra.* apart)
+    assert (run_dir / "overrides.yaml").read_text().splitlines() == [f"- {item}" for item in started_with]
+
+
 def test_evaluate_command_prints_mean_and_std(tmp_path):
     run_dir = tmp_path / "run"
     assert run_app("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, f"hydra.run.dir={run_dir}",

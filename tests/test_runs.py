@@ -1,5 +1,5 @@
 from conftest import run_summary, write_run
-from torchrl_novelty.runs import collect_runs, group_name, group_runs
+from torchrl_novelty.runs import OVERRIDES_FILE, collect_runs, group_name, group_runs, saved_overrides
 
 SOLVED = run_summary(True, 10, 100, -100.0)
 
@@ -18,6 +18,13 @@ def test_collect_runs_reads_every_run_dir_and_skips_hydras_own(tmp_path):
     assert [(record.name.split("/")[-1], record.finished) for record in records] == [("a", True), ("b", False)]
     assert records[1].name == "sweep/b"
     assert records[0].choices == {"seed": "0"} and records[1].summary is None
+
+
+def test_a_runs_own_overrides_file_wins_over_hydras_which_a_later_launch_rewrites(tmp_path):
+    path = write_run(tmp_path, "a", summary=SOLVED, overrides=["+experiment=paper", "seed=7"])  # a refused launch's
+    (path / OVERRIDES_FILE).write_text("- seed=0\n")  # what the run itself was started with
+    assert saved_overrides(path) == ["seed=0"] and collect_runs([tmp_path])[0].choices == {"seed": "0"}
+    assert saved_overrides(tmp_path / "none") == []
 
 
 def test_runs_split_by_the_overrides_that_differ(tmp_path):

@@ -174,6 +174,31 @@ def test_non_finite_novelty_stops_with_where_and_when_after_a_checkpoint(tiny_cf
     assert json.loads((tmp_path / "summary.json").read_text())["stop_reason"] == "non_finite"
 
 
+def test_a_diverged_run_is_not_resumed_and_keeps_its_outcome(tiny_cfg, tmp_path, monkeypatch):
+    monkeypatch.setattr(AutoEncoder, "novelty", lambda self, obs: torch.full((*obs.shape[:-1], 1), float("nan")))
+    with pytest.raises(NonFiniteError):
+        train(tiny_cfg("budget.max_episodes=5"), tmp_path)
+    summary = (tmp_path / "summary.json").read_text()
+    monkeypatch.undo()
+    assert train(tiny_cfg("budget.max_episodes=5", f"resume={tmp_path}"), tmp_path / "ignored")["stop_reason"] == \
+        "non_finite"
+    assert (tmp_path / "summary.json").read_text() == summary
+
+
+def test_weights_that_diverge_stop_the_run_where_the_policy_meets_them(tiny_cfg, tmp_path):
+    with pytest.raises(NonFiniteError, match=r"non-finite action values at frame \d+ \(after update \d+\).*last.pt"):
+        train(tiny_cfg("budget.max_episodes=5", "agent.lr=1e30"), tmp_path)
+    assert json.loads((tmp_path / "summary.json").read_text())["stop_reason"] == "non_finite"
+
+
+def test_a_win_by_an_episode_longer_than_the_buffer_keeps_the_states_the_buffer_holds(tmp_path):
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=5", *TINY, "buffer.size=8", "buffer.batch_size=4")
+    summary = train(cfg, tmp_path)
+    assert summary["solved"]
+    states = torch.load(tmp_path / "winner.pt", weights_only=True)["states"]
+    assert states["winning"].shape == (8, 4) and states["other"].shape == (0, 4)
+
+
 def _chain_config(**overrides):
     settings = {
         "env": "gym", "env.id": "ChainTest-v0", "env.threshold": 0.5, "reward": "intrinsic", "seed": 0,
@@ -254,7 +279,7 @@ def test_a_buffer_left_by_a_cut_off_save_is_ignored_and_removed(tiny_cfg, tmp_pa
 
 def test_a_run_dir_another_run_is_training_in_is_refused_before_anything_is_written(tiny_cfg, tmp_path):
     with run_dir_lock(tmp_path), pytest.raises(RunDirInUse, match=f"{tmp_path} is in use by another run"):
-        train(tiny_cfg("budget.max_episodes=1"), tmp_path)
+        train(tiny_cfg("budget.max_episodes=1"), tmp_path, overrides=["seed=7"])
     assert sorted(path.name for path in tmp_path.iterdir()) == [".lock"]
 
 

@@ -19,11 +19,16 @@ __all__ = [
     "DuelingQNetwork",
     "DuelingQValueActor",
     "BoltzmannExploration",
+    "NonFiniteActionValues",
     "HEAD_KEYS",
 ]
 
 #: Keys of the two heads of a dual (extrinsic + intrinsic) Q-network.
 HEAD_KEYS = ("action_value_extrinsic", "action_value_intrinsic")
+
+
+class NonFiniteActionValues(RuntimeError):
+    """:class:`BoltzmannExploration` was given a NaN or inf action value to sample from (a diverged Q-network)."""
 
 
 def _discrete_action_spec(action_spec: TensorSpec, action_key: NestedKey) -> TensorSpec:
@@ -331,7 +336,15 @@ class BoltzmannExploration(TensorDictModuleBase):
         if exploration_type() in (ExplorationType.RANDOM, None):
             probs = torch.softmax(action_value / self.temperature, dim=-1)
             # what Categorical(logits).sample() draws, without its per-call argument checks
-            index = torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1).reshape(probs.shape[:-1])
+            try:
+                index = torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1).reshape(probs.shape[:-1])
+            except RuntimeError:  # multinomial's own check; looking only on failure keeps the step free of a sync
+                if action_value.isfinite().all():
+                    raise
+                raise NonFiniteActionValues(
+                    f"BoltzmannExploration: {self.in_keys[0]!r} holds NaN or inf values (a diverged Q-network?); "
+                    f"there is no distribution to sample an action from"
+                ) from None
         else:
             index = action_value.argmax(dim=-1)
         if isinstance(self.action_spec, OneHot):

@@ -21,9 +21,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
 
-__all__ = ["GroupKey", "RunRecord", "collect_runs", "group_name", "group_runs"]
+__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "group_name", "group_runs", "saved_overrides"]
 
 log = logging.getLogger(__name__)
+
+#: The file in a run dir that holds the command-line overrides it was started with.
+OVERRIDES_FILE = "overrides.yaml"
 
 
 @dataclass
@@ -117,10 +120,19 @@ _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads
 _NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
 
 
+def saved_overrides(run_dir: str | Path) -> list[str]:
+    """The command-line overrides a run was started with: its :data:`OVERRIDES_FILE`, which ``train`` writes
+    holding the run dir, else (a run from before that file) Hydra's ``.hydra/overrides.yaml``, which a later
+    launch in the same dir rewrites; ``[]`` when it has neither."""
+    for path in (Path(run_dir) / OVERRIDES_FILE, Path(run_dir) / ".hydra" / "overrides.yaml"):
+        if path.is_file():
+            return list(OmegaConf.load(path))
+    return []
+
+
 def _choices(run_dir: Path) -> dict[str, str]:
     """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
-    path = run_dir / ".hydra" / "overrides.yaml"
-    items = [item for item in OmegaConf.load(path) if "=" in item] if path.is_file() else []
+    items = [item for item in saved_overrides(run_dir) if "=" in item]
     return {key.lstrip("+~"): value for key, value in (item.split("=", 1) for item in items)}
 
 

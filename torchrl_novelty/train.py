@@ -13,7 +13,7 @@ import json
 import logging
 import random
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,8 @@ from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, c
                                         load_checkpoint, run_dir_lock, save_checkpoint, save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
+from torchrl_novelty.modules import NonFiniteActionValues
+from torchrl_novelty.runs import OVERRIDES_FILE
 from torchrl_novelty.signals import StopRequest
 
 __all__ = ["NonFiniteError", "Progress", "train"]
@@ -144,8 +146,10 @@ def _episode_intrinsic_score(parts: Components, frames_end: int, length: int) ->
 def _winning_and_other_states(
     parts: Components, frames_end: int, length: int, seed: int, n_other: int = 2000
 ) -> dict[str, torch.Tensor]:
-    """The winning episode's observations and a sample of those seen before it (for latent plots)."""
+    """The winning episode's observations and a sample of those seen before it (for latent plots): those the
+    buffer still holds, so only the episode's last ``buffer.size`` states when it is longer than the buffer."""
     capacity = parts.buffer.storage.max_size
+    length = min(length, capacity)
     winning = _episode_positions(parts, frames_end, length)
     first_kept = max(0, frames_end - capacity)
     n_before = frames_end - length - first_kept
@@ -178,7 +182,8 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
     return saved, checkpoint
 
 
-def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None,
+          overrides: Sequence[str] | None = None) -> dict[str, Any]:
     """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
 
     ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
@@ -194,6 +199,8 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
         budget: on resume, ``budget`` keys that replace the run's own (``run.py`` passes those
             given on its command line). A run stopped by its budget at an episode's end then
             continues to the new one, as if it had been started with it.
+        overrides: the command-line overrides that made ``cfg``. A fresh run saves them in
+            ``overrides.yaml``, once it holds the run dir (the report groups runs by them).
 
     Returns:
         the summary (also written to ``summary.json``).
@@ -219,12 +226,18 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with run_dir_lock(run_dir):
+        if overrides is not None and checkpoint is None:
+            (run_dir / OVERRIDES_FILE).write_text(OmegaConf.to_yaml(list(overrides)))
         return _train(cfg, run_dir, checkpoint)
 
 
 def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str, Any]:
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
+    if progress.stop_reason == StopReason.NON_FINITE:  # an outcome: what it diverged from is not a state to go on from
+        log.info("run in %s diverged at frame %d (non_finite); nothing to resume: train it again in a new run dir",
+                 run_dir, progress.frames)
+        return json.loads((run_dir / "summary.json").read_text())
     if progress.stop_reason in FINISHED_STOPS:
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
@@ -352,11 +365,14 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
                     progress.stop_reason = StopReason.MAX_FRAMES
                 if progress.stop_reason is not None:
                     break
-        except NonFiniteError as err:
+        except (NonFiniteError, NonFiniteActionValues) as err:
+            # NonFiniteActionValues: an update left weights whose Q-values are NaN or inf; the policy met them acting
+            what = err if isinstance(err, NonFiniteError) else (
+                f"non-finite action values at frame {progress.frames} (after update {progress.updates})")
             progress.stop_reason = StopReason.NON_FINITE
             save_last()
             _write_summary(run_dir, cfg, parts, progress, winning_score)
-            raise NonFiniteError(f"{err}; checkpoint saved to {run_dir / 'last.pt'}") from None
+            raise NonFiniteError(f"{what}; checkpoint saved to {run_dir / 'last.pt'}") from None
         finally:
             bar.close()
             collector.shutdown()
