@@ -103,11 +103,21 @@ class RunProcesses:
 
 
 def _seeds(text: str) -> list[int]:
+    """``--seeds``: ``0-19`` or ``0,3,5-7``; argparse turns the error into a one-line usage message."""
     seeds: list[int] = []
     for part in text.split(","):
         first, _, last = part.partition("-")
+        if not first.isdigit() or not (last or first).isdigit() or int(last or first) < int(first):
+            raise argparse.ArgumentTypeError(f"{part!r} in {text!r} is not a seed or a range first-last "
+                                             "(e.g. 0-19 or 0,3,5-7)")
         seeds += list(range(int(first), int(last or first) + 1))
     return seeds
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {text!r}")
+    return int(text)
 
 
 def _continuation_problem(run_dir: Path) -> str | None:
@@ -195,8 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reward", nargs="+", default=["intrinsic"])
     parser.add_argument("--timing", nargs="+", default=["update", "stored"])
     parser.add_argument("--novelty", nargs="+", default=["autoencoder"], help="detectors: autoencoder rnd counts")
-    parser.add_argument("--seeds", default="0-19", help="e.g. 0-19 or 0,3,5-7")
-    parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
+    parser.add_argument("--seeds", type=_seeds, default="0-19", help="e.g. 0-19 or 0,3,5-7")
+    parser.add_argument("--jobs", type=_positive, default=2, help="runs in parallel (one core each)")
     parser.add_argument("--evaluate", type=int, default=100, help="greedy episodes per winner in the report")
     parser.add_argument("--tag", default=None, help="appended to the cell's dir name (runs with extra overrides)")
     parser.add_argument("--rerun-capped", action="store_true",
@@ -211,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.extra and not args.tag and not all(item.startswith("budget.") for item in args.extra):
         parser.error("overrides other than budget.* change the runs: give them a --tag, so their dirs differ")
     if not args.report_only:
-        cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, _seeds(args.seeds)))
+        cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, args.seeds))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
         try:

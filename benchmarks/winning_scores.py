@@ -87,7 +87,7 @@ def table(rows: list[dict[str, float]]) -> list[str]:
         if not sel:
             continue
         winning = [row["winning"] for row in sel]
-        spread = statistics.stdev(winning) if len(winning) > 1 else 0.0
+        spread = statistics.pstdev(winning) if len(winning) > 1 else 0.0  # as the report's ± is
         lines.append(f"| {low}–{high - 1} | {len(sel)} | {statistics.mean(winning):.1f} ± {spread:.1f} | "
                      f"{statistics.mean(row['previous_mean'] for row in sel):.1f} | "
                      f"{statistics.mean(row['previous_best'] for row in sel):.1f} |")

@@ -96,6 +96,13 @@ def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
     assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in _row(write_report([tmp_path], None))
 
 
+def test_episodes_and_frames_to_solve_keep_their_quartiles_exact(tmp_path):
+    for seed, episodes in enumerate([23, 24, 25]):
+        write_run(tmp_path, str(seed), {"seed": seed}, run_summary(True, episodes, 100 * episodes + 50, -100.0))
+    row = _row(write_report([tmp_path], None))
+    assert "| 24 [23.5, 24.5] | 2450 [2400, 2500] |" in row  # rounded half to even: 24 [24, 24]
+
+
 def test_report_splits_training_speed_by_machine(tmp_path):
     fast = {**run_summary(True, 10, 1000, -80.0), "machine": "CPU A (2 cores)"}
     slow = {**run_summary(True, 10, 1000, -80.0), "wall_time": 40.0, "machine": "CPU B (2 cores)"}

@@ -101,6 +101,22 @@ def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
     assert "give them a --tag" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "a"], "argument --seeds: 'a' in 'a' is not a seed or a range first-last"),
+    (["--seeds", "0,5-3"], "argument --seeds: '5-3' in '0,5-3' is not a seed or a range"),
+    (["--jobs", "0"], "argument --jobs: must be an integer >= 1; got '0'"),
+])
+def test_bad_seeds_or_jobs_are_a_usage_error_naming_them(reproduce, capsys, args, message):
+    with pytest.raises(SystemExit):
+        reproduce.main(["--env", "acrobot", *args])
+    assert message in capsys.readouterr().err
+    assert reproduce.started == []
+
+
+def test_seed_lists_and_ranges(reproduce):
+    assert reproduce._seeds("0,3,5-7") == [0, 3, 5, 6, 7] and reproduce._seeds("4") == [4]
+
+
 def _stopped_by_its_cap(tmp_path, buffer=True, last_episode_end=150000):
     run_dir = tmp_path / "runs" / "mountaincar-intrinsic-stored" / "seed2"
     run_dir.mkdir(parents=True)

@@ -40,6 +40,13 @@ def test_a_key_left_at_its_default_groups_with_the_same_value_given_explicitly(t
     assert _groups(tmp_path) == {"": ["a", "b"]}
 
 
+def test_a_number_given_as_an_int_groups_with_the_same_float(tmp_path):
+    for seed, beta in enumerate([1.0, 1, 1, 0.5]):
+        write_run(tmp_path, str(seed), {"seed": seed, "reward": {"mode": "sum", "beta": beta}}, SOLVED,
+                  ["reward=sum", f"seed={seed}"] + ([] if seed == 0 else [f"reward.beta={beta}"]))
+    assert _groups(tmp_path) == {"": ["0", "1", "2"], "reward.beta=0.5": ["3"]}
+
+
 def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):
     for seed, (name, precision) in enumerate([("old", None), ("new", "fp32"), ("bf16", "bf16")]):
         write_run(tmp_path, name, {"seed": seed, **({} if precision is None else {"perf": {"precision": precision}})}, SOLVED,

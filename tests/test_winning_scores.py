@@ -23,7 +23,7 @@ def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes(winning_sc
     rows = [{"episodes": e, "winning": w, "previous_mean": -150.0, "previous_best": -110.0}
             for e, w in [(10, -99.0), (30, -95.0), (35, -93.0), (150, -85.0)]]
     lines = winning_scores.table(rows)
-    assert "| 20–39 | 2 | -94.0 ± 1.4 | -150.0 | -110.0 |" in lines
+    assert "| 20–39 | 2 | -94.0 ± 1.0 | -150.0 | -110.0 |" in lines  # the population std, as the report gives
     assert not any(line.startswith("| 40–99") for line in lines)
     assert lines[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): 0.9")
 

@@ -56,13 +56,19 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def _median_iqr(values: list[float]) -> str:
+def _median_iqr(values: list[float], exact: bool = False) -> str:
+    """``median [q1, q3]``, to the unit; ``exact`` for small counts (quartiles of integers are multiples of
+    0.25; rounded, 23, 24, 25 episodes would read 24 [24, 24])."""
     if not values:
         return "–"
+
+    def text(value: float) -> str:
+        return f"{value:.2f}".rstrip("0").rstrip(".") if exact else f"{value:.0f}"
+
     if len(values) == 1:
-        return f"{values[0]:.0f}"
+        return text(values[0])
     q1, q2, q3 = statistics.quantiles(values, n=4, method="inclusive")
-    return f"{q2:.0f} [{q1:.0f}, {q3:.0f}]"
+    return f"{text(q2)} [{text(q1)}, {text(q3)}]"
 
 
 def _mean_std(values: list[float], digits: int = 2) -> str:
@@ -113,7 +119,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", _budget(runs), rate, paper_rate,
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
-        _median_iqr([r.summary["episodes"] for r in solved]),
+        _median_iqr([r.summary["episodes"] for r in solved], exact=True),
         _median_iqr([r.summary["frames"] for r in solved]),
         _median_iqr([r.summary["wall_time"] for r in finished]),
         greedy + " |",

@@ -160,7 +160,11 @@ def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
 
 
 def _as_text(value: Any) -> str:
-    return str(value.get("name", value) if isinstance(value, DictConfig) else value)
+    if isinstance(value, DictConfig):
+        value = value.get("name", value)
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
+        value = int(value)  # reward.beta=1 and the default 1.0 are one value
+    return str(value)
 
 
 def _today(choices: dict[str, str], key: str) -> str:
