@@ -22,7 +22,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
-from torchrl_novelty.config import ConfigError, StopReason
+from torchrl_novelty.config import ConfigError, StopReason, ignored_by_reward_mode
 from torchrl_novelty.runs import saved_overrides
 from torchrl_novelty.train import NonFiniteError, train
 
@@ -95,6 +95,12 @@ def main(cfg: DictConfig) -> float:
     if ignored:
         log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
                     " ".join(ignored))
+    if not resumed:
+        unread = ignored_by_reward_mode([override.key_or_group.lstrip("+~") for override in overrides], cfg.reward.mode)
+        if unread:
+            given = [override.input_line for override in overrides if override.key_or_group.lstrip("+~") in unread]
+            log.warning("%s: reward=%s never reads %s", " ".join(given), cfg.reward.mode,
+                        "it" if len(given) == 1 else "them")
     try:
         if not resumed:  # a resumed run keeps its saved config: nothing to check
             check_env_override(cfg, overrides)

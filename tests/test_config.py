@@ -5,10 +5,13 @@ import torch
 from hydra.errors import MissingConfigException
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
 
 from conftest import TINY, make_config
 from torchrl_novelty.builders import build
-from torchrl_novelty.config import ConfigError, validate, with_legacy_defaults
+from torchrl_novelty.config import ConfigError, ignored_by_reward_mode, validate, with_legacy_defaults
+from torchrl_novelty.objectives import DualRewardDQNLoss
 from torchrl_novelty.transforms import NoveltyReward
 
 ENVS = ("cartpole", "acrobot", "mountaincar", "lunarlander")
@@ -242,3 +245,28 @@ def test_l2_loss_experiment_uses_the_squared_td_error_alone_or_with_a_window():
     assert build(cfg).dqn_loss.loss_function == "l2"
     both = make_config("env=cartpole", "+experiment=[update_window,l2_loss]", *TINY)
     assert both.agent.loss_function == "l2" and both.novelty.stats_window == 25600 and both.timing.name == "update"
+
+
+_LOSS_KWARGS = {"agent.gamma": "gamma", "reward.gamma_intrinsic": "gamma_intrinsic", "reward.beta": "beta",
+                "reward.intrinsic_episodic": "intrinsic_episodic"}
+_CHANGED = {"gamma": 0.5, "gamma_intrinsic": 0.5, "beta": 3.0, "intrinsic_episodic": False}
+
+
+def _loss_value(mode: str, **kwargs) -> float:
+    torch.manual_seed(0)
+    network = TensorDictModule(nn.Linear(3, 2), in_keys=["observation"], out_keys=["action_value"])
+    batch = TensorDict({
+        "observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 1, 0]),
+        ("next", "observation"): torch.randn(4, 3), ("next", "reward"): torch.randn(4, 1),
+        ("next", "intrinsic_reward"): torch.rand(4, 1), ("next", "terminated"): torch.tensor([[False], [True]] * 2),
+    }, batch_size=[4])
+    kwargs = {"gamma": 0.9, "gamma_intrinsic": 0.8, "action_space": "categorical", **kwargs}
+    return DualRewardDQNLoss(network, mode, **kwargs)(batch)["loss"].item()
+
+
+@pytest.mark.parametrize("mode", ["extrinsic", "intrinsic", "sum"])
+def test_the_keys_a_reward_mode_is_said_to_ignore_are_those_its_loss_does_not_read(mode):
+    ignored = ignored_by_reward_mode(list(_LOSS_KWARGS), mode)
+    for key, kwarg in _LOSS_KWARGS.items():
+        changes = _loss_value(mode, **{kwarg: _CHANGED[kwarg]}) != _loss_value(mode)
+        assert changes == (key not in ignored), (mode, key)

@@ -107,6 +107,14 @@ def test_resume_auto_names_the_overrides_it_ignores_and_keeps_those_the_run_was_
     assert (run_dir / "overrides.yaml").read_text().splitlines() == [f"- {item}" for item in started_with]
 
 
+def test_a_key_the_reward_mode_never_reads_is_named(tmp_path):
+    result = run_app(*FAST, "agent.gamma=0.5", "agent.lr=1e-3", "budget.max_episodes=1",
+                     f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "agent.gamma=0.5: reward=intrinsic never reads it" in result.stdout + result.stderr
+    assert "agent.lr" not in next(line for line in (result.stdout + result.stderr).splitlines() if "never reads" in line)
+
+
 def test_evaluate_command_prints_mean_and_std(tmp_path):
     run_dir = tmp_path / "run"
     assert run_app("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, f"hydra.run.dir={run_dir}",

@@ -93,6 +93,7 @@ def test_optuna_sweeper_runs_the_search_space(tmp_path):
     assert len(list(sweep.glob("*/summary.json"))) == 2
     best = (sweep / "optimization_results.yaml").read_text()
     assert "best_params" in best and "agent.lr" in best and "best_value: -" in best
+    assert "reward.beta" not in best  # reward=intrinsic never reads it
 
 
 def test_an_optuna_trial_that_fails_is_recorded_and_the_study_goes_on(tmp_path):

@@ -13,7 +13,8 @@ from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
 __all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
-           "TIMINGS", "ConfigError", "StopReason", "budget_left", "validate", "with_legacy_defaults"]
+           "IGNORED_BY_REWARD_MODE", "TIMINGS", "ConfigError", "StopReason", "budget_left", "ignored_by_reward_mode",
+           "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
@@ -25,6 +26,14 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
+#: reward.mode -> the keys (a trailing dot: a whole group) its loss and components never read. A ``novelty=...``
+#: choice reads as ``novelty.``: the extrinsic baseline builds no detector.
+IGNORED_BY_REWARD_MODE = {
+    "extrinsic": ("reward.beta", "reward.gamma_intrinsic", "reward.intrinsic_episodic", "novelty."),
+    "intrinsic": ("agent.gamma", "reward.beta", "reward.intrinsic_episodic"),
+    "sum": ("reward.gamma_intrinsic", "reward.intrinsic_episodic"),
+    "dual": (),
+}
 
 
 class StopReason:
@@ -124,6 +133,20 @@ def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
         if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
             OmegaConf.update(cfg, key, value, force_add=True)
     return cfg
+
+
+def ignored_by_reward_mode(keys: list[str], mode: str) -> list[str]:
+    """Those of ``keys`` (config keys or group names) that a run with ``reward.mode=mode`` never reads.
+
+    Example:
+        >>> ignored_by_reward_mode(["agent.gamma", "agent.lr", "reward.gamma_intrinsic"], "intrinsic")
+        ['agent.gamma']
+        >>> ignored_by_reward_mode(["novelty", "novelty.lr", "seed"], "extrinsic")
+        ['novelty', 'novelty.lr']
+    """
+    ignored = IGNORED_BY_REWARD_MODE.get(mode, ())
+    return [key for key in keys
+            if any(key == name or (name.endswith(".") and f"{key}.".startswith(name)) for name in ignored)]
 
 
 def validate(cfg: DictConfig) -> None:

@@ -2,7 +2,8 @@
 # Optuna search over the knobs the authors tuned with a W&B random sweep (45 combinations):
 #   python run.py -m +search=paper_knobs env=acrobot hydra.sweeper.n_trials=45
 # Each trial returns -(episodes to solve), an unsolved run counting budget.max_episodes + 1,
-# so Optuna maximises success first and speed second.
+# so Optuna maximises success first and speed second. reward.beta is not searched: only reward=sum and
+# reward=dual read it; there, add it on the command line: reward=sum 'reward.beta=interval(0.1,2.0)'.
 defaults:
   - override /hydra/sweeper: optuna
 
@@ -22,4 +23,3 @@ hydra:
       agent.tau: tag(log, interval(1e-3, 1e-1))
       exploration.decay: tag(log, interval(1e-6, 1e-4))
       novelty.latent_size: choice(1, 2, 3, 4)
-      reward.beta: interval(0.1, 2.0)
