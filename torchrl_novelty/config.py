@@ -49,7 +49,7 @@ class StopReason:
     MAX_EPISODES = "max_episodes"
     MAX_FRAMES = "max_frames"
     INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM; the run can resume
-    NON_FINITE = "non_finite"  #: a NaN or inf in a reward or a loss
+    NON_FINITE = "non_finite"  #: a NaN or inf in a reward, a loss or the action values
 
 
 #: Stop reasons of a run its budget stopped: it can continue under a larger one.

@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 
 
 class NonFiniteError(RuntimeError):
-    """A NaN or inf appeared in a reward or a loss; the message says where and when."""
+    """A NaN or inf appeared in a reward, a loss or the action values; the message says where and when."""
 
 
 def _check_finite(value: torch.Tensor, what: str, progress: Progress) -> None:
@@ -207,7 +207,8 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
 
     Raises:
         ConfigError: a config value is invalid (before anything is built).
-        NonFiniteError: a reward or loss became NaN/inf (after saving ``last.pt``).
+        NonFiniteError: a reward, a loss or the action values became NaN/inf (after saving ``last.pt``);
+            resuming such a run returns its summary and trains nothing.
         CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it;
             :class:`~torchrl_novelty.checkpoint.RunDirInUse`: another process is training in ``run_dir``.
     """
