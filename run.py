@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
 from torchrl_novelty.config import ConfigError, StopReason, ignored_by_reward_mode
-from torchrl_novelty.runs import saved_overrides
+from torchrl_novelty.runs import OVERRIDES_FILE, saved_overrides
 from torchrl_novelty.train import NonFiniteError, train
 
 log = logging.getLogger("run")
@@ -90,7 +90,11 @@ def main(cfg: DictConfig) -> float:
     output_dir = Path(HydraConfig.get().runtime.output_dir)
     resumed = resumed_dir(cfg.get("resume"))
     if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
-        resumed = output_dir  # its overrides.yaml says what it was started with (Hydra has just rewritten .hydra/)
+        resumed = output_dir
+        if not (output_dir / OVERRIDES_FILE).is_file():  # Hydra has just rewritten .hydra/ with this launch's
+            log.warning("resume: %s has no %s (an older version's run): the overrides it was started with, and so "
+                        "those ignored now, are unknown; it keeps the config it was started with", output_dir,
+                        OVERRIDES_FILE)
     ignored = ignored_on_resume(overrides, saved_overrides(resumed)) if resumed else []
     if ignored:
         log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",

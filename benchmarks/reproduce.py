@@ -106,8 +106,8 @@ def _seeds(text: str) -> list[int]:
     """``--seeds``: ``0-19`` or ``0,3,5-7``; argparse turns the error into a one-line usage message."""
     seeds: list[int] = []
     for part in text.split(","):
-        first, _, last = part.partition("-")
-        if not first.isdigit() or not (last or first).isdigit() or int(last or first) < int(first):
+        first, dash, last = part.partition("-")
+        if not first.isdigit() or (dash and not last.isdigit()) or int(last or first) < int(first):
             raise argparse.ArgumentTypeError(f"{part!r} in {text!r} is not a seed or a range first-last "
                                              "(e.g. 0-19 or 0,3,5-7)")
         seeds += list(range(int(first), int(last or first) + 1))

@@ -208,12 +208,12 @@ def test_a_step_of_other_than_a_whole_non_negative_number_of_frames_is_refused(f
     assert int(explore.frames) == 0 and explore.temperature.item() == 1.0
 
 
-@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 3e38])  # 3e38 / temperature 0.5 overflows
 def test_sampling_from_non_finite_action_values_names_them(bad):
-    explore = BoltzmannExploration(Categorical(2))
+    explore = BoltzmannExploration(Categorical(2), init_temperature=0.5)
     td = TensorDict({"action_value": torch.tensor([[0.0, 1.0], [bad, 0.0]])}, batch_size=[2])
     with set_exploration_type(ExplorationType.RANDOM), pytest.raises(
-            NonFiniteActionValues, match="'action_value' holds NaN or inf values"):
+            NonFiniteActionValues, match="'action_value' holds NaN or inf values, or values too large for temperature 0.5"):
         explore(td)
 
 

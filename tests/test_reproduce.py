@@ -104,6 +104,7 @@ def test_overrides_that_change_the_runs_need_a_tag(reproduce, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--seeds", "a"], "argument --seeds: 'a' in 'a' is not a seed or a range first-last"),
     (["--seeds", "0,5-3"], "argument --seeds: '5-3' in '0,5-3' is not a seed or a range"),
+    (["--seeds", "5-"], "argument --seeds: '5-' in '5-' is not a seed or a range"),
     (["--jobs", "0"], "argument --jobs: must be an integer >= 1; got '0'"),
 ])
 def test_bad_seeds_or_jobs_are_a_usage_error_naming_them(reproduce, capsys, args, message):

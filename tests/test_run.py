@@ -105,6 +105,11 @@ def test_resume_auto_names_the_overrides_it_ignores_and_keeps_those_the_run_was_
     assert "- agent.lr=1" in (run_dir / ".hydra" / "overrides.yaml").read_text()  # Hydra's, of this launch
     started_with = [*FAST, "resume=auto", "budget.max_episodes=1"]  # (Hydra keeps hydra.* apart)
     assert (run_dir / "overrides.yaml").read_text().splitlines() == [f"- {item}" for item in started_with]
+    (run_dir / "overrides.yaml").unlink()  # as an older version's run: what it was started with is unknown
+    result = run_app(*first, "agent.lr=1", "budget.max_episodes=3", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "has no overrides.yaml (an older version's run): the overrides it was started with, and so those " \
+           "ignored now, are unknown" in result.stdout + result.stderr
 
 
 def test_a_key_the_reward_mode_never_reads_is_named(tmp_path):

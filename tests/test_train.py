@@ -180,8 +180,8 @@ def test_a_diverged_run_is_not_resumed_and_keeps_its_outcome(tiny_cfg, tmp_path,
         train(tiny_cfg("budget.max_episodes=5"), tmp_path)
     summary = (tmp_path / "summary.json").read_text()
     monkeypatch.undo()
-    assert train(tiny_cfg("budget.max_episodes=5", f"resume={tmp_path}"), tmp_path / "ignored")["stop_reason"] == \
-        "non_finite"
+    with pytest.raises(NonFiniteError, match=r"diverged at frame 16 \(stop_reason non_finite\); there is nothing to resume"):
+        train(tiny_cfg("budget.max_episodes=5", f"resume={tmp_path}"), tmp_path / "ignored")
     assert (tmp_path / "summary.json").read_text() == summary
 
 

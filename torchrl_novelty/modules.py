@@ -339,11 +339,12 @@ class BoltzmannExploration(TensorDictModuleBase):
             try:
                 index = torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1).reshape(probs.shape[:-1])
             except RuntimeError:  # multinomial's own check; looking only on failure keeps the step free of a sync
-                if action_value.isfinite().all():
+                if probs.isfinite().all():
                     raise
                 raise NonFiniteActionValues(
-                    f"BoltzmannExploration: {self.in_keys[0]!r} holds NaN or inf values (a diverged Q-network?); "
-                    f"there is no distribution to sample an action from"
+                    f"BoltzmannExploration: {self.in_keys[0]!r} holds NaN or inf values, or values too large for "
+                    f"temperature {self.temperature.item():g} (a diverged Q-network?); there is no distribution "
+                    "to sample an action from"
                 ) from None
         else:
             index = action_value.argmax(dim=-1)

@@ -208,7 +208,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     Raises:
         ConfigError: a config value is invalid (before anything is built).
         NonFiniteError: a reward, a loss or the action values became NaN/inf (after saving ``last.pt``);
-            resuming such a run returns its summary and trains nothing.
+            resuming such a run raises it again and trains nothing.
         CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it;
             :class:`~torchrl_novelty.checkpoint.RunDirInUse`: another process is training in ``run_dir``.
     """
@@ -235,10 +235,9 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
 def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str, Any]:
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
-    if progress.stop_reason == StopReason.NON_FINITE:  # an outcome: what it diverged from is not a state to go on from
-        log.info("run in %s diverged at frame %d (non_finite); nothing to resume: train it again in a new run dir",
-                 run_dir, progress.frames)
-        return json.loads((run_dir / "summary.json").read_text())
+    if progress.stop_reason == StopReason.NON_FINITE:  # what it diverged from is not a state to go on from
+        raise NonFiniteError(f"{run_dir} diverged at frame {progress.frames} (stop_reason non_finite); there is "
+                             "nothing to resume: train it again in a new run dir")
     if progress.stop_reason in FINISHED_STOPS:
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
