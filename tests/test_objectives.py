@@ -271,6 +271,14 @@ def test_actions_of_the_other_encoding_are_refused(action_space, action, match):
         _loss("extrinsic", Q_EXT, action_space=action_space)(batch)
 
 
+@pytest.mark.parametrize("action", [torch.tensor([1, 2]), torch.tensor([-1, 0])])
+def test_an_action_index_out_of_range_names_the_key_and_the_range(action):
+    batch = _batch()
+    batch["action"] = action
+    with pytest.raises(ValueError, match=r"'action' holds an action index outside \[0, 2\) \(values -?\d to \d\)"):
+        _loss("extrinsic", Q_EXT)(batch)
+
+
 def test_set_keys_remaps_the_reward():
     loss_fn = _loss("extrinsic", Q_EXT)
     loss_fn.set_keys(reward="my_reward")

@@ -325,9 +325,12 @@ class DualRewardDQNLoss(LossModule):
             )
         if self.action_space == "one-hot":
             return (q * action.to(q.dtype)).sum(-1, keepdim=True)
-        if action.ndim == q.ndim:
-            return q.gather(-1, action.long())
-        return q.gather(-1, action.long().unsqueeze(-1))
+        index = action.long() if action.ndim == q.ndim else action.long().unsqueeze(-1)
+        try:
+            return q.gather(-1, index)
+        except RuntimeError:  # gather's own bounds check: naming the key costs nothing on the way that works
+            raise ValueError(f"DualRewardDQNLoss: {self.tensor_keys.action!r} holds an action index outside "
+                             f"[0, {n_actions}) (values {int(index.min())} to {int(index.max())})") from None
 
     def _run(self, network: TensorDictModule, tensordict: TensorDictBase) -> list[torch.Tensor]:
         tensordict = network(tensordict.select(*network.in_keys, strict=False))
