@@ -22,7 +22,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
-from torchrl_novelty.config import ConfigError, StopReason, ignored_by_reward_mode
+from torchrl_novelty.config import ConfigError, StopReason, reward_mode_ignores
 from torchrl_novelty.runs import OVERRIDES_FILE, saved_overrides
 from torchrl_novelty.train import NonFiniteError, train
 
@@ -74,6 +74,32 @@ def ignored_on_resume(overrides: list[Override], saved: list[str]) -> list[str]:
             and override.input_line not in saved]
 
 
+def warn_of_ignored_overrides(cfg: DictConfig, overrides: list[Override], output_dir: Path) -> Path | None:
+    """Warns of the overrides this launch gives that change nothing; returns the run dir it resumes, if any.
+
+    A resumed run ignores those it was not started with; a fresh one, those its reward mode never reads.
+    """
+    resumed = resumed_dir(cfg.get("resume"))
+    if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
+        resumed = output_dir
+        if not (output_dir / OVERRIDES_FILE).is_file():  # Hydra has just rewritten .hydra/ with this launch's
+            log.warning("resume: %s has no %s (an older version's run): the overrides it was started with, and so "
+                        "those ignored now, are unknown; it keeps the config it was started with", output_dir,
+                        OVERRIDES_FILE)
+    if resumed:
+        ignored = ignored_on_resume(overrides, saved_overrides(resumed))
+        if ignored:
+            log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
+                        " ".join(ignored))
+        return resumed
+    unread = [override.input_line for override in overrides
+              if reward_mode_ignores(override.key_or_group, cfg.reward.mode)]
+    if unread:
+        log.warning("%s: reward=%s never reads %s", " ".join(unread), cfg.reward.mode,
+                    "it" if len(unread) == 1 else "them")
+    return None
+
+
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers.
@@ -88,23 +114,7 @@ def main(cfg: DictConfig) -> float:
     task_overrides = list(HydraConfig.get().overrides.task)
     overrides = OverridesParser.create().parse_overrides(task_overrides)
     output_dir = Path(HydraConfig.get().runtime.output_dir)
-    resumed = resumed_dir(cfg.get("resume"))
-    if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
-        resumed = output_dir
-        if not (output_dir / OVERRIDES_FILE).is_file():  # Hydra has just rewritten .hydra/ with this launch's
-            log.warning("resume: %s has no %s (an older version's run): the overrides it was started with, and so "
-                        "those ignored now, are unknown; it keeps the config it was started with", output_dir,
-                        OVERRIDES_FILE)
-    ignored = ignored_on_resume(overrides, saved_overrides(resumed)) if resumed else []
-    if ignored:
-        log.warning("resume: ignoring %s (a resumed run keeps the config it was started with; budget.* applies)",
-                    " ".join(ignored))
-    if not resumed:
-        unread = ignored_by_reward_mode([override.key_or_group.lstrip("+~") for override in overrides], cfg.reward.mode)
-        if unread:
-            given = [override.input_line for override in overrides if override.key_or_group.lstrip("+~") in unread]
-            log.warning("%s: reward=%s never reads %s", " ".join(given), cfg.reward.mode,
-                        "it" if len(given) == 1 else "them")
+    resumed = warn_of_ignored_overrides(cfg, overrides, output_dir)
     try:
         if not resumed:  # a resumed run keeps its saved config: nothing to check
             check_env_override(cfg, overrides)

@@ -10,7 +10,7 @@ from torch import nn
 
 from conftest import TINY, make_config
 from torchrl_novelty.builders import build
-from torchrl_novelty.config import ConfigError, ignored_by_reward_mode, validate, with_legacy_defaults
+from torchrl_novelty.config import ConfigError, reward_mode_ignores, validate, with_legacy_defaults
 from torchrl_novelty.objectives import DualRewardDQNLoss
 from torchrl_novelty.transforms import NoveltyReward
 
@@ -266,7 +266,7 @@ def _loss_value(mode: str, **kwargs) -> float:
 
 @pytest.mark.parametrize("mode", ["extrinsic", "intrinsic", "sum"])
 def test_the_keys_a_reward_mode_is_said_to_ignore_are_those_its_loss_does_not_read(mode):
-    ignored = ignored_by_reward_mode(list(_LOSS_KWARGS), mode)
+    ignored = [key for key in _LOSS_KWARGS if reward_mode_ignores(key, mode)]
     for key, kwarg in _LOSS_KWARGS.items():
         changes = _loss_value(mode, **{kwarg: _CHANGED[kwarg]}) != _loss_value(mode)
         assert changes == (key not in ignored), (mode, key)

@@ -13,7 +13,7 @@ from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
 __all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
-           "IGNORED_BY_REWARD_MODE", "TIMINGS", "ConfigError", "StopReason", "budget_left", "ignored_by_reward_mode",
+           "IGNORED_BY_REWARD_MODE", "TIMINGS", "ConfigError", "StopReason", "budget_left", "reward_mode_ignores",
            "validate", "with_legacy_defaults"]
 
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
@@ -135,18 +135,17 @@ def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
     return cfg
 
 
-def ignored_by_reward_mode(keys: list[str], mode: str) -> list[str]:
-    """Those of ``keys`` (config keys or group names) that a run with ``reward.mode=mode`` never reads.
+def reward_mode_ignores(key: str, mode: str) -> bool:
+    """Whether a run with ``reward.mode=mode`` never reads ``key`` (a config key or a group name).
 
     Example:
-        >>> ignored_by_reward_mode(["agent.gamma", "agent.lr", "reward.gamma_intrinsic"], "intrinsic")
+        >>> [key for key in ["agent.gamma", "agent.lr", "reward.gamma_intrinsic"] if reward_mode_ignores(key, "intrinsic")]
         ['agent.gamma']
-        >>> ignored_by_reward_mode(["novelty", "novelty.lr", "seed"], "extrinsic")
+        >>> [key for key in ["novelty", "novelty.lr", "seed"] if reward_mode_ignores(key, "extrinsic")]
         ['novelty', 'novelty.lr']
     """
-    ignored = IGNORED_BY_REWARD_MODE.get(mode, ())
-    return [key for key in keys
-            if any(key == name or (name.endswith(".") and f"{key}.".startswith(name)) for name in ignored)]
+    return any(key == name or (name.endswith(".") and f"{key}.".startswith(name))
+               for name in IGNORED_BY_REWARD_MODE.get(mode, ()))
 
 
 def validate(cfg: DictConfig) -> None:

@@ -13,6 +13,7 @@ import functools
 import json
 import logging
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
 
-__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "group_name", "group_runs", "saved_overrides"]
+__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "group_name", "group_runs", "save_overrides",
+           "saved_overrides"]
 
 log = logging.getLogger(__name__)
 
@@ -118,6 +120,11 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
 #: and the budget, which is reported in its own column.
 _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads", "device")
 _NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
+
+
+def save_overrides(run_dir: str | Path, overrides: Sequence[str]) -> None:
+    """Writes the command-line overrides a run is started with to its :data:`OVERRIDES_FILE`."""
+    (Path(run_dir) / OVERRIDES_FILE).write_text(OmegaConf.to_yaml(list(overrides)))
 
 
 def saved_overrides(run_dir: str | Path) -> list[str]:

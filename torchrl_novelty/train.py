@@ -31,7 +31,7 @@ from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, c
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.modules import NonFiniteActionValues
-from torchrl_novelty.runs import OVERRIDES_FILE
+from torchrl_novelty.runs import save_overrides
 from torchrl_novelty.signals import StopRequest
 
 __all__ = ["NonFiniteError", "Progress", "train"]
@@ -228,7 +228,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     run_dir.mkdir(parents=True, exist_ok=True)
     with run_dir_lock(run_dir):
         if overrides is not None and checkpoint is None:
-            (run_dir / OVERRIDES_FILE).write_text(OmegaConf.to_yaml(list(overrides)))
+            save_overrides(run_dir, overrides)
         return _train(cfg, run_dir, checkpoint)
 
 
