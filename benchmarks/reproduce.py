@@ -42,7 +42,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError, buffer_dirs, continuation_problem, load_checkpoint
-from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left
+from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
 from torchrl_novelty.report import write_report
 from torchrl_novelty.signals import StopRequest
 
@@ -165,7 +165,8 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:
-        args = [f"env={env}", f"reward={reward}", f"timing={timing}", f"novelty={novelty}", f"seed={seed}",
+        detector = [] if reward_mode_ignores("novelty", reward) else [f"novelty={novelty}"]
+        args = [f"env={env}", f"reward={reward}", f"timing={timing}", *detector, f"seed={seed}",
                 "logger.progress=false", "logger.backend=none", *extra]
     command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
     process = processes.start(command, delete_first=run_dir if status == "capped" else None)
@@ -222,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("overrides other than budget.* change the runs: give them a --tag, so their dirs differ")
     if not args.report_only:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, args.seeds))
+        # a reward mode that reads no novelty (the extrinsic baseline) gets one cell, not one per detector
+        cells = list(dict.fromkeys((env, reward, timing, "autoencoder" if reward_mode_ignores("novelty", reward)
+                                    else novelty, seed) for env, reward, timing, novelty, seed in cells))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
         try:

@@ -294,3 +294,13 @@ def test_a_run_that_exits_with_an_error_is_reported_with_its_exit_code(reproduce
     monkeypatch.setattr(reproduce.subprocess, "Popen", popen_then_stop)
     message = reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "autoencoder", 0, [], None)
     assert message.endswith(f"{outcome} (exit code 1: ['KeyboardInterrupt'])")
+
+
+def test_the_extrinsic_baseline_gets_no_detector_and_one_cell(reproduce):
+    assert reproduce.main(["--env", "acrobot", "--reward", "extrinsic", "intrinsic", "--timing", "update",
+                           "--novelty", "autoencoder", "rnd", "--seeds", "0", "--jobs", "1"]) == 0
+    commands = sorted((process.command for process in reproduce.started), key=lambda command: command[3])
+    assert len(commands) == 3  # extrinsic once; intrinsic with each detector
+    extrinsic = next(command for command in commands if "reward=extrinsic" in command)
+    assert not any(arg.startswith("novelty=") for arg in extrinsic)  # run.py would warn that it is ignored
+    assert {"novelty=autoencoder", "novelty=rnd"} <= {arg for command in commands for arg in command}
