@@ -223,6 +223,21 @@ def test_a_loss_cast_to_float64_computes_its_td_errors_in_float64():
     torch.testing.assert_close(batch["td_error"][0, 0], expected, rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("mode", ["extrinsic", "intrinsic", "sum", "dual"])
+@pytest.mark.parametrize("loss_function", ["smooth_l1", "l2", "logcosh"])
+def test_float64_rewards_train_a_float32_network_in_float32(mode, loss_function):
+    # e.g. the intrinsic reward of a NoveltyReward cast to float64
+    tables = (Q_EXT, Q_INT) if mode == "dual" else (Q_EXT,)
+    loss_fn = _loss(mode, *tables, loss_function=loss_function)
+    batch = _batch()
+    for key in (("next", "reward"), ("next", "intrinsic_reward")):
+        batch[key] = batch[key].double()
+    out = loss_fn(batch)
+    out["loss"].backward()  # smooth L1's backward refused float64 targets for float32 predictions
+    assert out["loss"].dtype == batch["td_error"].dtype == torch.float32
+    assert all(p.grad is not None for p in loss_fn.value_network_params.values(True, True))
+
+
 @pytest.mark.parametrize("how", ["deepcopy", "assigning load"])
 def test_the_loss_trains_its_own_parameters_after_a_deepcopy_or_an_assigning_load(how):
     loss_fn = _loss("extrinsic", Q_EXT)

@@ -4,6 +4,8 @@ import copy
 
 import pytest
 import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
 from torchrl.data import Categorical
 from torchrl.objectives import SoftUpdate
 
@@ -28,6 +30,23 @@ def test_foreach_soft_update_matches_torchrls_soft_update_on_every_parameter():
         torch.testing.assert_close(ours.get(key), reference.get(key), rtol=0, atol=0)
     assert not torch.equal(ours["module", "heads", "1", "value", "bias"],
                            losses[1].value_network_params["module", "heads", "1", "value", "bias"])
+
+
+def test_buffers_are_left_as_torchrls_soft_update_leaves_them():
+    # BatchNorm's running statistics and its integer batch count are buffers, not trained parameters
+    torch.manual_seed(0)
+    network = nn.Sequential(nn.Linear(3, 8), nn.BatchNorm1d(8), nn.ReLU(), nn.Linear(8, 2))
+    actor = TensorDictModule(network, in_keys=["observation"], out_keys=["action_value"])
+    losses = [DualRewardDQNLoss(copy.deepcopy(actor), "extrinsic", action_space="categorical") for _ in range(2)]
+    updaters = [SoftUpdate(losses[0], tau=0.1), ForeachSoftUpdate(losses[1], tau=0.1)]
+    for loss_fn, updater in zip(losses, updaters):
+        with torch.no_grad():
+            loss_fn.value_network_params.apply(lambda p: p.add_(1) if p.is_floating_point() else p.add_(3))
+        updater.step()  # the integer count made torch._foreach_lerp_ fail
+    reference, ours = (loss_fn.target_value_network_params for loss_fn in losses)
+    for key in reference.keys(True, True):
+        torch.testing.assert_close(ours.get(key), reference.get(key), rtol=0, atol=0)
+    assert ours["module", "1", "num_batches_tracked"] == 0
 
 
 def test_the_updates_follow_the_loss_through_a_later_cast():

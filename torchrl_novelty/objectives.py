@@ -338,13 +338,15 @@ class DualRewardDQNLoss(LossModule):
         return [q.to(torch.promote_types(q.dtype, torch.float32)) for q in self._q_heads(tensordict)]
 
     def _rewards_and_gammas(self, next_td: TensorDictBase, terminated: torch.Tensor, dtype: torch.dtype):
-        keys = self.tensor_keys
         not_terminated = (~terminated.bool()).to(dtype)  # an int or float 0/1 flag too
+        # in the Q-values' dtype: a float64 reward (a NoveltyReward cast to float64) would make float64
+        # targets for float32 predictions, which smooth L1's backward refuses
+        rewards = [next_td.get(key).to(dtype) for key in self._reward_keys()]
         if self.mode == "extrinsic":
-            return [(next_td.get(keys.reward), self.gamma * not_terminated)]
+            return [(rewards[0], self.gamma * not_terminated)]
         if self.mode == "intrinsic":
-            return [(next_td.get(keys.intrinsic_reward), self.gamma_intrinsic * not_terminated)]
-        reward, intrinsic = next_td.get(keys.reward), next_td.get(keys.intrinsic_reward)
+            return [(rewards[0], self.gamma_intrinsic * not_terminated)]
+        reward, intrinsic = rewards
         if self.mode == "sum":
             return [(reward + self.beta * intrinsic, self.gamma * not_terminated)]
         intrinsic_continues = not_terminated if self.intrinsic_episodic else torch.ones_like(not_terminated)

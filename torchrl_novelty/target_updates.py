@@ -52,11 +52,14 @@ class ForeachSoftUpdate(SoftUpdate):
     def _bind(self) -> None:
         """Takes the loss's source and target leaves as they are now."""
         self._sources = self._targets = None  # SoftUpdate's cached views, rebuilt from the loss on next use
-        keys = list(self._sources.keys(True, True))
+        # SoftUpdate's choice at construction: the targets of trained parameters (not buffers such as
+        # BatchNorm's integer count), each a tensor of its own
+        targets = [key for key, updated in self._distinct_and_params.items() if updated]
+        sources = [(key[0][len("target_"):], *key[1:]) for key in targets]
         # The leaves themselves, not their .data: a later loss.to(...) or cast swaps the leaves' data in place.
-        self._source_leaves = [self._sources.get(key) for key in keys]
-        self._target_leaves = [self._targets.get(("target_" + key[0], *key[1:])) for key in keys]
-        self._probe = keys[0]
+        self._source_leaves = [self._sources.get(key) for key in sources]
+        self._target_leaves = [self._targets.get(key) for key in targets]
+        self._probe = sources[0]
 
     def _rebound(self) -> bool:
         """Whether the loss holds new leaves (``load_state_dict(assign=True)`` replaces every one)."""
