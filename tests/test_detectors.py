@@ -196,3 +196,43 @@ def test_a_rejected_batch_does_not_move_the_normalising_statistics():
     with pytest.raises(ValueError, match="expects observations with 2 features in the last dim; got shape \\(4, 4\\)"):
         detector.loss(torch.randn(4, 4))
     assert int(detector.stats.count) == 0
+
+
+def test_normalized_integer_observations_are_standardised_not_wrapped_around():
+    # e.g. Atari RAM bytes: standardised values were cast back to uint8 (-1.22 wrapped to 255, 1.22 to 1)
+    detector = NormalizedObservations(AutoEncoder(2))
+    obs = torch.tensor([[0, 10], [4, 30], [8, 50]], dtype=torch.uint8)
+    detector.loss(obs)
+    torch.testing.assert_close(detector.normalize(obs).float(), detector.normalize(obs.float()))
+    assert detector.normalize(obs).is_floating_point()
+
+
+def test_the_normalising_statistics_stay_float64_through_a_cast():
+    detector = NormalizedObservations(AutoEncoder(2)).to(torch.bfloat16)
+    assert next(detector.detector.parameters()).dtype == torch.bfloat16
+    for batch in torch.randn(300, 128, 2):
+        detector.stats.update(batch)  # in bf16 the count stopped at 32768 and the mean drifted
+    assert detector.stats.count.dtype == torch.float64 and detector.stats.count.item() == 300 * 128
+
+
+# --- Observations of another dtype ----------------------------------------------------------
+
+DETECTORS = {
+    "autoencoder": lambda: AutoEncoder(3),
+    "rnd": lambda: RandomNetworkDistillation(3),
+    "counts": lambda: SimHashCounts(3, n_bits=4),
+    "normalized": lambda: NormalizedObservations(AutoEncoder(3)),
+}
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.int64, torch.uint8])
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_observations_of_another_dtype_score_and_train_as_float32_ones(name, dtype):
+    # NoveltyLoss hands the detector the replay buffer's observations as the env wrote them
+    obs = torch.tensor([[0, 1, 2], [3, 5, 8], [1, 0, 4]], dtype=dtype)
+    torch.manual_seed(0)
+    ours, reference = DETECTORS[name](), DETECTORS[name]()
+    reference.load_state_dict(ours.state_dict())
+    loss, expected_loss = ours.loss(obs), reference.loss(obs.float())  # float64 crashed in the first Linear
+    torch.testing.assert_close(loss.float(), expected_loss)
+    torch.testing.assert_close(ours.novelty(obs).float(), reference.novelty(obs.float()))

@@ -17,8 +17,9 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torchrl.envs.transforms.rnd import RunningMeanStd
 from torchrl.modules import MLP
+
+from torchrl_novelty.statistics import Float64RunningMeanStd
 
 __all__ = ["NoveltyDetector", "AutoEncoder", "RandomNetworkDistillation", "SimHashCounts", "NormalizedObservations"]
 
@@ -46,6 +47,11 @@ class NoveltyDetector(nn.Module, abc.ABC):
                 f"{type(self).__name__} expects observations with {self.n_features} "
                 f"features in the last dim; got shape {tuple(obs.shape)}"
             )
+
+    def _input(self, obs: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """The checked observations in the dtype of ``weight`` (float64 or integer observations)."""
+        self._check_features(obs)
+        return obs.to(weight.dtype)
 
 
 def _check_positive_int(name: str, value: object) -> None:
@@ -128,20 +134,23 @@ class AutoEncoder(NoveltyDetector):
 
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
         """Returns the latent code of each observation, shape ``[*B, latent_size]``."""
-        self._check_features(obs)
-        return self.encoder(obs)
+        return self.encoder(self._input(obs, self.encoder[0].weight))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Returns the reconstruction of each observation, shape ``[*B, n_features]``."""
         return self.decoder(self.encode(obs))
 
+    def _error(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = self._input(obs, self.encoder[0].weight)
+        return (obs - self.decoder(self.encoder(obs))).pow(2)
+
     def novelty(self, obs: torch.Tensor) -> torch.Tensor:
         """Sum over features of the squared reconstruction error, shape ``[*B, 1]``."""
-        return (obs - self(obs)).pow(2).sum(dim=-1, keepdim=True)
+        return self._error(obs).sum(dim=-1, keepdim=True)
 
     def loss(self, obs: torch.Tensor) -> torch.Tensor:
         """Mean squared reconstruction error over the batch and the features."""
-        return (obs - self(obs)).pow(2).mean()
+        return self._error(obs).mean()
 
 
 class RandomNetworkDistillation(NoveltyDetector):
@@ -181,7 +190,7 @@ class RandomNetworkDistillation(NoveltyDetector):
                              activation_class=nn.ELU)
 
     def _error(self, obs: torch.Tensor) -> torch.Tensor:
-        self._check_features(obs)
+        obs = self._input(obs, self.predictor[0].weight)
         with torch.no_grad():
             target = self.target(obs)
         return (self.predictor(obs) - target).pow(2)
@@ -241,7 +250,8 @@ class SimHashCounts(NoveltyDetector):
 
     def novelty(self, obs: torch.Tensor) -> torch.Tensor:
         """``1 / sqrt(count + 1)`` of each observation's cell, shape ``[*B, 1]``."""
-        return (self.counts[self.code(obs)].to(obs.dtype) + 1).rsqrt().unsqueeze(-1)
+        dtype = obs.dtype if obs.is_floating_point() else self.projection.dtype
+        return (self.counts[self.code(obs)].to(dtype) + 1).rsqrt().unsqueeze(-1)
 
     def loss(self, obs: torch.Tensor) -> torch.Tensor:
         """Counts the batch's cells; returns a zero (there is nothing to differentiate)."""
@@ -255,7 +265,7 @@ class NormalizedObservations(NoveltyDetector):
 
     Raw MountainCar velocity spans 0.14 while its position spans 1.8, so a
     squared error is dominated by position; standardising first gives every
-    sensor the same weight. The statistics (TorchRL's ``RunningMeanStd``) are
+    sensor the same weight. The statistics (TorchRL's ``RunningMeanStd``, in float64) are
     updated with the batches the detector is trained on (:meth:`loss`), so
     scoring never moves them.
 
@@ -279,14 +289,16 @@ class NormalizedObservations(NoveltyDetector):
         self.detector = detector
         self.n_features = detector.n_features
         self.clip = float(clip)
-        self.stats = RunningMeanStd(shape=(detector.n_features,), epsilon=0.0)
+        self.stats = Float64RunningMeanStd(shape=(detector.n_features,))
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
-        """Standardised, clipped observations (identity scale until some data is seen)."""
+        """Standardised, clipped observations (identity scale until some data is seen), in the dtype of
+        floating ones (the statistics' float64 for integer ones)."""
         self._check_features(obs)
         if self.stats.count == 0:
             return obs
-        return self.stats.normalize(obs).to(obs.dtype).clamp(-self.clip, self.clip)
+        normalized = self.stats.normalize(obs).clamp(-self.clip, self.clip)
+        return normalized.to(obs.dtype) if obs.is_floating_point() else normalized
 
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
         """The wrapped detector's latent code of the standardised observation."""

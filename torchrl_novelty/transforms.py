@@ -9,9 +9,9 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data.tensor_specs import Composite, Unbounded
 from torchrl.envs.transforms import Transform
-from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_novelty.detectors import NoveltyDetector
+from torchrl_novelty.statistics import Float64RunningMeanStd
 
 __all__ = ["NoveltyReward"]
 
@@ -118,9 +118,8 @@ class NoveltyReward(Transform):
             raise ValueError(f"stats_window must be None or an integer >= 1; got {stats_window!r}")
         super().__init__(in_keys=in_keys, out_keys=out_keys)
         self.detector = detector
-        # count starts at exactly 0 and float64 keeps the streaming stats exact
-        # over millions of errors.
-        self.stats = RunningMeanStd(shape=(), epsilon=0.0).double()
+        # float64 keeps the streaming stats exact over millions of errors, through a cast of the transform
+        self.stats = Float64RunningMeanStd()
         self.max_reward = float(max_reward)
         self.eps = float(eps)
         self.from_next = bool(from_next)
@@ -128,14 +127,8 @@ class NoveltyReward(Transform):
         self._frozen = False
 
     def _apply(self, fn, recurse: bool = True) -> NoveltyReward:
-        # A cast (.to(torch.bfloat16), .half()) reaches the detector; the statistics stay float64
-        # (in bf16 their count would stop at 256) and only follow the device.
-        stats = self._modules.pop("stats")
-        try:
-            super()._apply(fn, recurse)
-        finally:
-            self._modules["stats"] = stats
-        stats.to(fn(torch.zeros((), dtype=torch.float64, device=stats.mean.device)).device)
+        # A cast (.to(torch.bfloat16), .half()) reaches the detector; the statistics stay float64.
+        super()._apply(fn, recurse)
         self._drop_env_specs()
         return self
 
