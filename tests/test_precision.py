@@ -37,6 +37,15 @@ def test_a_batch_runs_in_bf16_and_a_single_observation_in_fp32():
     assert torch.equal(bf16(batch[:1]), fp32(batch[:1]))  # acting: bit-identical to fp32
 
 
+def test_a_network_cast_to_float64_runs_its_batches_in_float64():
+    # a loss cast to float64 casts its networks: the swapped layer returned fp32 to the float64 next one
+    float64, swapped = _network().double(), _network()
+    bf16_large_linears(swapped)
+    swapped.double()
+    batch = torch.randn(MIN_ROWS, 2, dtype=torch.float64)
+    assert torch.equal(swapped(batch), float64(batch))
+
+
 def test_gradients_reach_every_parameter_in_fp32():
     network = _network()
     bf16_large_linears(network)

@@ -26,7 +26,8 @@ MIN_ROWS = 128
 class BF16Linear(nn.Linear):
     """An ``nn.Linear`` whose matmul runs in bfloat16 on batches of at least ``MIN_ROWS`` rows.
 
-    Same parameters and ``state_dict`` as ``nn.Linear``; the output is fp32.
+    Same parameters and ``state_dict`` as ``nn.Linear``; the output is fp32. A layer cast to
+    another dtype (a loss cast to float64) runs as ``nn.Linear`` does, in that dtype.
     Made by :func:`bf16_large_linears`, which swaps the class of existing layers.
 
     Examples:
@@ -40,7 +41,7 @@ class BF16Linear(nn.Linear):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if x.shape[:-1].numel() < MIN_ROWS:
+        if x.shape[:-1].numel() < MIN_ROWS or self.weight.dtype != torch.float32:
             return super().forward(x)
         with torch.autocast(x.device.type, dtype=torch.bfloat16):
             return super().forward(x).float()
