@@ -17,6 +17,15 @@ def test_episode_resets_depend_on_seed_and_episode_index_only():
     assert not torch.equal(make_env("MountainCar-v0", seed=4).reset()["observation"], sequence[0])
 
 
+def test_set_seed_starts_the_episodes_again_from_its_seed():
+    # TorchRL's set_seed resets with the seed; it was ignored and used up an episode index
+    env = make_env("CartPole-v1", seed=0)
+    env.set_seed(123)
+    later = [env.reset()["observation"] for _ in range(2)]
+    expected = make_env("CartPole-v1", seed=123, episode=1)
+    torch.testing.assert_close(later, [expected.reset()["observation"] for _ in range(2)], rtol=0, atol=0)
+
+
 def test_episode_sums_and_step_count_without_and_with_novelty():
     td = make_env("CartPole-v1", seed=0).rollout(5)
     assert td["next", "episode_reward"][-1].item() == 5.0 and td["next", "step_count"][-1].item() == 5

@@ -16,7 +16,8 @@ class SeedEachEpisode(gym.Wrapper):
 
     Each episode's randomness then depends on the run's seed and the episode's
     index only, so a run resumed at an episode boundary replays exactly what an
-    uninterrupted run would have seen.
+    uninterrupted run would have seen. A reset with a seed (TorchRL's ``env.set_seed(s)``)
+    starts the sequence again from seed ``s``, episode 0.
 
     Args:
         env: the gymnasium env.
@@ -30,6 +31,8 @@ class SeedEachEpisode(gym.Wrapper):
         self.episode = int(episode)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.base_seed, self.episode = int(seed), 0
         episode_seed = int(np.random.SeedSequence([self.base_seed, self.episode]).generate_state(1)[0])
         self.episode += 1
         return self.env.reset(seed=episode_seed, options=options)
