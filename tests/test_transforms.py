@@ -6,6 +6,7 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, ReplayBuffer, TensorDictReplayBuffer
 from torchrl.envs import Compose, GymEnv, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
+from torchrl.testing.mocking_classes import NestedCountingEnv
 
 from torchrl_novelty.detectors import AutoEncoder, NoveltyDetector
 from torchrl_novelty.transforms import NoveltyReward
@@ -243,6 +244,22 @@ def test_a_non_finite_error_gets_a_nan_reward_and_stays_out_of_the_stats(bad):
 def test_a_single_key_may_be_given_as_a_string():
     t = NoveltyReward(FixedNovelty(), in_keys="obs", out_keys="bonus")
     assert t.in_keys == ["obs"] and t.out_keys == ["bonus"]
+
+
+def test_a_tuple_is_one_nested_key_as_in_torchrl():
+    t = NoveltyReward(AutoEncoder(4), in_keys=("agent", "obs"), out_keys=("agent", "bonus"))
+    assert t.in_keys == [("agent", "obs")] and t.out_keys == [("agent", "bonus")]
+
+
+@pytest.mark.parametrize("out_key", [("data", "intrinsic_reward"), "intrinsic_reward"])
+def test_a_per_group_observation_gets_a_reward_per_group(out_key):
+    # observations of shape [3 groups, 1], the env's reward at the root of shape [1]: the reward spec
+    # took the env reward's shape and the rollout failed in torch's view()
+    env = TransformedEnv(NestedCountingEnv(nest_reward=False, nest_done=False),
+                         NoveltyReward(AutoEncoder(1), in_keys=("data", "states"), out_keys=out_key))
+    assert env.full_reward_spec[out_key].shape == (3, 1)
+    check_env_specs(env)
+    assert env.rollout(4)["next", out_key].shape == (4, 3, 1)
 
 
 def test_a_cast_reaches_the_detector_and_leaves_the_stats_float64():

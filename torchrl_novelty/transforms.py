@@ -63,9 +63,10 @@ class NoveltyReward(Transform):
     Args:
         detector: the novelty detector (e.g. :class:`~torchrl_novelty.detectors.AutoEncoder`).
             It is a submodule: its weights are in ``state_dict()``.
-        in_keys: the observation key, read under ``"next"``. Default ``("observation",)``.
+        in_keys: the observation key, read under ``"next"``: a key, or a list of one key (a tuple
+            is one nested key, as in TorchRL). Default ``"observation"``.
         out_keys: the reward key, written under ``"next"`` and registered in the
-            reward spec. Default ``("intrinsic_reward",)``.
+            reward spec; one key, as ``in_keys``. Default ``"intrinsic_reward"``.
         max_reward: upper cap of the reward (6 is ReLU6).
         eps: floor of the standard deviation, so the first batches stay finite.
         from_next: score ``("next", in_key)`` (``True``) or ``in_key`` of the step's start.
@@ -91,8 +92,8 @@ class NoveltyReward(Transform):
     def __init__(
         self,
         detector: NoveltyDetector,
-        in_keys: Sequence[NestedKey] = ("observation",),
-        out_keys: Sequence[NestedKey] = ("intrinsic_reward",),
+        in_keys: NestedKey | Sequence[NestedKey] = "observation",
+        out_keys: NestedKey | Sequence[NestedKey] = "intrinsic_reward",
         max_reward: float = 6.0,
         eps: float = 1e-7,
         from_next: bool = True,
@@ -103,7 +104,7 @@ class NoveltyReward(Transform):
                 "detector must have a novelty(obs) method (see torchrl_novelty.detectors); "
                 f"got {type(detector).__name__}"
             )
-        in_keys, out_keys = ([keys] if isinstance(keys, str) else list(keys) for keys in (in_keys, out_keys))
+        in_keys, out_keys = ([keys] if isinstance(keys, (str, tuple)) else list(keys) for keys in (in_keys, out_keys))
         if len(in_keys) != 1 or len(out_keys) != 1:
             raise ValueError(
                 f"NoveltyReward takes exactly one in_key and one out_key; got in_keys={in_keys}, "
@@ -233,14 +234,13 @@ class NoveltyReward(Transform):
         return tensordict
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        # One reward per observation: a per-group observation (shape [*B, n_agents, n]) gets a reward per
+        # group ([*B, n_agents, 1]) whatever the shape of the env's own reward.
         shape, device = reward_spec.shape + (1,), reward_spec.device
         parent = self.parent
-        if parent is not None:
-            for reward_key in parent.reward_keys:
-                if reward_key in reward_spec.keys(True, True):
-                    shape = reward_spec[reward_key].shape
-                    device = reward_spec[reward_key].device
-                    break
+        observation = None if parent is None else parent.full_observation_spec.get(self.in_keys[0], None)
+        if observation is not None:
+            shape, device = observation.shape[:-1] + (1,), observation.device
         reward_spec[self.out_keys[0]] = Unbounded(
             shape=shape, device=device, dtype=self._detector_dtype()
         )
