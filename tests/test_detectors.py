@@ -141,9 +141,15 @@ def test_rnd_training_lowers_the_novelty_of_seen_states_only():
     assert rnd.novelty(unseen).mean() > 10 * rnd.novelty(seen).mean()
 
 
+@pytest.mark.parametrize("make", [lambda: AutoEncoder(4, hidden=64), lambda: RandomNetworkDistillation(4, hidden=64)])
+def test_a_single_width_for_hidden_is_refused_with_an_example(make):
+    with pytest.raises(ValueError, match=r"hidden must be a sequence of layer widths, e.g. \(64, 64\); got 64"):
+        make()
+
+
 @pytest.mark.parametrize("hidden", [(0,), (8, -1)])
 def test_rnd_rejects_a_hidden_size_below_one(hidden):
-    with pytest.raises(ValueError, match=f"each hidden size must be an integer >= 1; got {min(hidden)}"):
+    with pytest.raises(ValueError, match=f"every width in hidden must be an integer >= 1; got {min(hidden)}"):
         RandomNetworkDistillation(2, hidden=hidden)
 
 

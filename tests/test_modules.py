@@ -66,6 +66,8 @@ def test_two_heads_return_extrinsic_and_intrinsic_q():
 @pytest.mark.parametrize("kwargs, match", [
     ({"num_heads": 3}, "num_heads must be 1 or 2; got 3"),
     ({"hidden": ()}, "hidden must be a non-empty"),
+    ({"hidden": 256}, r"hidden must be a non-empty sequence of layer widths, e.g. \(64, 64\); got 256"),
+    ({"hidden": (256, 1.5)}, "every width in hidden must be an integer >= 1; got 1.5"),
     ({"n_actions": 0}, "n_actions must be an integer >= 1; got 0"),
 ])
 def test_bad_network_arguments_name_the_parameter(kwargs, match):

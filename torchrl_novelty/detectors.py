@@ -19,6 +19,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
+from torchrl_novelty.checks import check_layer_sizes, check_positive_int
 from torchrl_novelty.statistics import Float64RunningMeanStd
 
 __all__ = ["NoveltyDetector", "AutoEncoder", "RandomNetworkDistillation", "SimHashCounts", "NormalizedObservations"]
@@ -52,11 +53,6 @@ class NoveltyDetector(nn.Module, abc.ABC):
         """The checked observations in the dtype of ``weight`` (float64 or integer observations)."""
         self._check_features(obs)
         return obs.to(weight.dtype)
-
-
-def _check_positive_int(name: str, value: object) -> None:
-    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
 
 
 def _mlp(sizes: Sequence[int], activate_last: bool) -> list[nn.Module]:
@@ -110,13 +106,11 @@ class AutoEncoder(NoveltyDetector):
         hidden: Sequence[int] = (128, 64, 32, 16),
     ) -> None:
         super().__init__()
-        _check_positive_int("n_features", n_features)
+        check_positive_int("n_features", n_features)
         if latent_size is None:
             latent_size = max(1, n_features // 2)
-        _check_positive_int("latent_size", latent_size)
-        hidden = tuple(hidden)
-        if any(not isinstance(h, int) or h < 1 for h in hidden):
-            raise ValueError(f"hidden sizes must be integers >= 1; got {hidden!r}")
+        check_positive_int("latent_size", latent_size)
+        hidden = check_layer_sizes("hidden", hidden, allow_empty=True)
         self.n_features = n_features
         self.latent_size = latent_size
         self.hidden = hidden
@@ -179,10 +173,9 @@ class RandomNetworkDistillation(NoveltyDetector):
 
     def __init__(self, n_features: int, embedding_size: int = 32, hidden: Sequence[int] = (64, 64)) -> None:
         super().__init__()
-        _check_positive_int("n_features", n_features)
-        _check_positive_int("embedding_size", embedding_size)
-        for size in hidden:
-            _check_positive_int("each hidden size", size)
+        check_positive_int("n_features", n_features)
+        check_positive_int("embedding_size", embedding_size)
+        hidden = check_layer_sizes("hidden", hidden, allow_empty=True)
         self.n_features = n_features
         self.target = MLP(in_features=n_features, out_features=embedding_size, num_cells=list(hidden),
                           activation_class=nn.ELU).requires_grad_(False)
@@ -233,7 +226,7 @@ class SimHashCounts(NoveltyDetector):
 
     def __init__(self, n_features: int, n_bits: int = 16, seed: int = 0) -> None:
         super().__init__()
-        _check_positive_int("n_features", n_features)
+        check_positive_int("n_features", n_features)
         if not isinstance(n_bits, int) or not 1 <= n_bits <= 24:
             raise ValueError(f"n_bits must be an integer in [1, 24]; got {n_bits!r}")
         self.n_features = n_features

@@ -15,6 +15,8 @@ from torchrl.data.tensor_specs import Categorical, Composite, OneHot, TensorSpec
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import QValueModule
 
+from torchrl_novelty.checks import check_layer_sizes, check_positive_int
+
 __all__ = [
     "DuelingQNetwork",
     "DuelingQValueActor",
@@ -90,14 +92,11 @@ class DuelingQNetwork(nn.Module):
         num_heads: int = 1,
     ) -> None:
         super().__init__()
-        for name, value in (("n_observations", n_observations), ("n_actions", n_actions)):
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        check_positive_int("n_observations", n_observations)
+        check_positive_int("n_actions", n_actions)
         if num_heads not in (1, 2):
             raise ValueError(f"num_heads must be 1 or 2; got {num_heads!r}")
-        hidden = tuple(hidden)
-        if not hidden or any(not isinstance(h, int) or h < 1 for h in hidden):
-            raise ValueError(f"hidden must be a non-empty sequence of integers >= 1; got {hidden!r}")
+        hidden = check_layer_sizes("hidden", hidden)
         layers: list[nn.Module] = []
         for n_in, n_out in zip((n_observations, *hidden[:-1]), hidden):
             layers += [nn.Linear(n_in, n_out), nn.ELU()]
