@@ -22,8 +22,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.checkpoint import CheckpointError
-from torchrl_novelty.config import ConfigError, StopReason, reward_mode_ignores
+from torchrl_novelty.config import ConfigError, reward_mode_ignores
 from torchrl_novelty.runs import OVERRIDES_FILE, saved_overrides
+from torchrl_novelty.signals import StopRequest
 from torchrl_novelty.train import NonFiniteError, train
 
 log = logging.getLogger("run")
@@ -118,7 +119,9 @@ def main(cfg: DictConfig) -> float:
     try:
         if not resumed:  # a resumed run keeps its saved config: nothing to check
             check_env_override(cfg, overrides)
-        summary = train(cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides)
+        with StopRequest() as stop:  # from before the run is built: a signal at any time ends a serial sweep
+            summary = train(cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides,
+                            stop=stop)
     except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
         print(f"error: {err}", file=sys.stderr)
         if sweep:
@@ -126,7 +129,7 @@ def main(cfg: DictConfig) -> float:
         sys.exit(1)
     log.info("%s", summary)
     serial = sweep and HydraConfig.get().launcher._target_.endswith(".BasicLauncher")
-    if serial and summary["stop_reason"] == StopReason.INTERRUPTED:
+    if serial and stop.requested:  # also when the job ended for another reason in the episode it came in
         log.warning("stop request: ending the sweep; the same command with resume=auto and this hydra.sweep.dir continues it")
         sys.exit(INTERRUPTED_EXIT)
     return -float(summary["episodes"] if summary["solved"] else cfg.budget.max_episodes + 1)

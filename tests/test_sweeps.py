@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -45,10 +46,33 @@ def test_a_stop_request_in_a_serial_sweep_saves_the_job_and_starts_no_next_one(t
     while time.time() < deadline and not any(len(m.read_text().splitlines()) > 3 for m in sweep.glob("*/metrics.csv")):
         time.sleep(0.02)
     proc.send_signal(signal.SIGTERM)
-    _, stderr = proc.communicate(timeout=60)
+    stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert [p.name[:2] for p in sweep.iterdir() if p.is_dir()] == ["0_"]
-    assert json.loads(next(sweep.glob("0_*/summary.json")).read_text())["stop_reason"] == "interrupted"
+    summary = json.loads(next(sweep.glob("0_*/summary.json")).read_text())
+    assert summary["stop_reason"] == "interrupted"
+    # the command the log gives resumes the job, whose dir name holds "=" and "," (Hydra syntax unless quoted)
+    hint = re.search(r"resume with `python run.py (.+)`", stdout + stderr).group(1)
+    resumed = subprocess.run(f"{sys.executable} {ROOT / 'run.py'} {hint} budget.max_episodes={summary['episodes'] + 1}",
+                             shell=True, cwd=tmp_path, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(next(sweep.glob("0_*/summary.json")).read_text())["episodes"] == summary["episodes"] + 1
+
+
+def test_a_stop_request_in_the_episode_that_ends_a_job_still_ends_the_sweep(tmp_path):
+    sweep = tmp_path / "sweep"
+    command = [sys.executable, str(ROOT / "run.py"), "-m", "env=mountaincar", *TINY, "budget.max_episodes=1",
+               "seed=0,1", f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.time() + 60
+    while time.time() < deadline and not any(sweep.glob("*/overrides.yaml")):  # job 0 holds its dir, not yet built
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr  # the job's one episode ended it (max_episodes): seed 1 was launched
+    assert [p.name[:2] for p in sweep.iterdir() if p.is_dir()] == ["0_"]
+    assert json.loads(next(sweep.glob("0_*/summary.json")).read_text())["stop_reason"] == "max_episodes"
 
 
 def test_a_sweep_launched_again_with_a_larger_budget_continues_each_job_in_its_dir(tmp_path):

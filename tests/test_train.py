@@ -317,6 +317,28 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
 
 
+def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished_run(tiny_cfg, tmp_path,
+                                                                                     monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    whole = train(tiny_cfg("budget.max_episodes=2"), tmp_path / "whole")
+    frames = whole["frames"]  # the second episode's last frame
+
+    class StopInTheSecondEpisode(train_module.StopRequest):
+        @property
+        def requested(self):
+            return len((tmp_path / "cut" / "metrics.csv").read_text().splitlines()) > 2  # at its end
+
+        @requested.setter
+        def requested(self, value):
+            pass
+
+    monkeypatch.setattr(train_module, "StopRequest", StopInTheSecondEpisode)
+    summary = train(tiny_cfg(f"budget.max_frames={frames}"), tmp_path / "cut")
+    # it was "interrupted", and no resume could go on: the run is past its budget
+    assert (summary["stop_reason"], summary["episodes"], summary["frames"]) == ("max_frames", 2, frames)
+
+
 def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run_is_saved(tiny_cfg, tmp_path,
                                                                                           monkeypatch):
     import torchrl_novelty.train as train_module

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -19,7 +20,7 @@ except ImportError:  # Windows: runs are not locked
 import torch
 from torchrl.data import ReplayBuffer
 
-__all__ = ["CheckpointError", "FORMAT", "save_checkpoint", "load_checkpoint", "find_checkpoint",
+__all__ = ["CheckpointError", "FORMAT", "resume_override", "save_checkpoint", "load_checkpoint", "find_checkpoint",
            "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "Progress", "RunDirInUse",
            "run_dir_lock"]
 
@@ -215,3 +216,17 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
     if buffer_dir(run_dir, checkpoint) is None:
         return "kept no replay buffer (written by an older version?); it cannot continue under a larger budget"
     return None
+
+
+def resume_override(run_dir: str | Path) -> str:
+    """``resume=<run_dir>`` as a shell argument, quoted for Hydra and the shell where the path needs it.
+
+    A sweep's job dirs hold ``=`` and ``,`` (``0_env=cartpole,seed=0``), which Hydra's override
+    grammar reads as syntax unless the value is quoted.
+
+    Example:
+        >>> print(resume_override("runs/seed0"), resume_override("sweep/0_env=cartpole,seed=0"))
+        resume=runs/seed0 "resume='sweep/0_env=cartpole,seed=0'"
+    """
+    path = str(run_dir)
+    return f"resume={path}" if re.fullmatch(r"[\w/.-]+", path) else f"\"resume='{path}'\""

@@ -14,6 +14,7 @@ import logging
 import random
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,8 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, continuation_problem,
-                                        load_checkpoint, run_dir_lock, save_checkpoint, save_resumable)
+                                        load_checkpoint, resume_override, run_dir_lock, save_checkpoint,
+                                        save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.modules import NonFiniteActionValues
@@ -183,7 +185,7 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
 
 
 def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None,
-          overrides: Sequence[str] | None = None) -> dict[str, Any]:
+          overrides: Sequence[str] | None = None, stop: StopRequest | None = None) -> dict[str, Any]:
     """Trains the agent described by ``cfg``, writing its outputs to ``run_dir``.
 
     ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
@@ -201,6 +203,9 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
             continues to the new one, as if it had been started with it.
         overrides: the command-line overrides that made ``cfg``. A fresh run saves them in
             ``overrides.yaml``, once it holds the run dir (the report groups runs by them).
+        stop: the stop request to poll, entered by the caller (``run.py`` spans a sweep's job with
+            one, so that a signal before training starts, or in an episode that ends the run
+            anyway, still ends the sweep). By default ``train`` makes its own.
 
     Returns:
         the summary (also written to ``summary.json``).
@@ -229,10 +234,10 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     with run_dir_lock(run_dir):
         if overrides is not None and checkpoint is None:
             save_overrides(run_dir, overrides)
-        return _train(cfg, run_dir, checkpoint)
+        return _train(cfg, run_dir, checkpoint, stop)
 
 
-def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str, Any]:
+def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRequest | None) -> dict[str, Any]:
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
     if progress.stop_reason == StopReason.NON_FINITE:  # what it diverged from is not a state to go on from
@@ -309,7 +314,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
                disable=not cfg.logger.progress, dynamic_ncols=True)
     # The stop request spans the final checkpoint: a repeated SIGTERM cannot kill the save, and a handler
     # installed before (submitit's requeue on SIGUSR2, which exits) runs only once the run is saved.
-    with StopRequest() as stop:
+    with nullcontext(stop) if stop is not None else StopRequest() as stop:
         try:
             for batch in collector:
                 # Store the frames, then anneal the temperature by as many frames.
@@ -356,7 +361,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
                     if progress.episode >= max_episodes:
                         progress.stop_reason = StopReason.MAX_EPISODES
                         break
-                    if stop.requested:
+                    if stop.requested and progress.frames < max_frames:  # else the run is finished: max_frames
                         progress.stop_reason = StopReason.INTERRUPTED
                         break
                     if checkpoint_every and progress.episode % checkpoint_every == 0:
@@ -380,7 +385,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None) -> dict[str,
 
         save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
         if progress.stop_reason == StopReason.INTERRUPTED:
-            log.warning("interrupted: resume with `python run.py resume=%s`", run_dir)
+            log.warning("interrupted: resume with `python run.py %s`", resume_override(run_dir))
         return _write_summary(run_dir, cfg, parts, progress, winning_score)
 
 
