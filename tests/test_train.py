@@ -127,6 +127,43 @@ def test_cached_evaluation_plays_once_and_keeps_the_result_without_returns(tmp_p
         evaluate_module.cached_evaluation(tmp_path, temperature=0.5)
 
 
+def test_a_fresh_run_in_a_used_dir_leaves_nothing_of_the_earlier_run_for_its_own(tmp_path, monkeypatch):
+    import torchrl_novelty.evaluate as evaluate_module
+
+    def cartpole(threshold, *overrides):
+        return make_config("env=gym", "env.id=CartPole-v1", f"env.threshold={threshold}", *TINY, "logger.backend=csv",
+                           *overrides)
+
+    assert train(cartpole(20), tmp_path)["solved"]
+    evaluate_module.cached_evaluation(tmp_path, episodes=2)
+    assert not train(cartpole(1000, "budget.max_episodes=2"), tmp_path)["solved"]
+    assert not (tmp_path / "winner.pt").exists()  # evaluate and the plots took it for this run's
+    (score_log,) = (tmp_path / "logs").glob("*/scalars/score.csv")
+    assert len(score_log.read_text().splitlines()) == 2  # this run's two episodes, not the earlier run's too
+    played = []
+    monkeypatch.setattr(evaluate_module, "evaluate", lambda *a, **k: played.append(k) or evaluate(*a, **k))
+    assert train(cartpole(20), tmp_path)["solved"]
+    evaluate_module.cached_evaluation(tmp_path, episodes=2)
+    assert played  # the earlier winner's cached evaluation was not served for this one
+
+
+def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path, monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
+    finished_episodes, seen = train_module._finished_episodes, []
+
+    def look_at_the_summary(*args):
+        rows = finished_episodes(*args)
+        seen.extend((tmp_path / "summary.json").exists() for _ in rows)
+        return rows
+
+    monkeypatch.setattr(train_module, "_finished_episodes", look_at_the_summary)
+    train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2})
+    assert seen == [False]  # the report took the earlier max_episodes summary for the outcome of a running run
+    assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2
+
+
 @pytest.mark.parametrize("temperature", [0, -1.0, "hot"])
 def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
     with pytest.raises(ValueError, match="temperature must be None \\(greedy\\), a number > 0 or 'winning'"):

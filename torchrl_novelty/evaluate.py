@@ -104,7 +104,8 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
 
     The greedy evaluation is cached in ``eval.json``, the one at the winning
     temperature in ``eval_winning.json``. A cache of at least ``episodes``
-    episodes is reused; ``episodes=0`` only reads the cache. Without a
+    episodes, written after ``winner.pt`` (not one of an earlier run in the
+    dir), is reused; ``episodes=0`` only reads the cache. Without a
     ``winner.pt`` (an unsolved run, or a clone without checkpoints) the cache is
     returned as it is.
 
@@ -127,8 +128,10 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
         raise ValueError(f"temperature must be None (greedy) or 'winning'; got {temperature!r}")
     run_dir = Path(run_dir)
     cache = run_dir / ("eval.json" if temperature is None else "eval_winning.json")
-    cached = json.loads(cache.read_text()) if cache.is_file() else None
     winner = run_dir / "winner.pt"
+    cached = json.loads(cache.read_text()) if cache.is_file() else None
+    if cached is not None and winner.is_file() and cache.stat().st_mtime < winner.stat().st_mtime:
+        cached = None  # the cache is of an earlier run's winner in this dir
     if not winner.is_file() or episodes <= 0 or (
             cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
         return cached

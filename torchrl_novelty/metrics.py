@@ -99,8 +99,8 @@ class MetricsWriter:
         self.metrics = _CsvTable(run_dir / "metrics.csv", METRICS, resume_episode)
         self.timing = _CsvTable(run_dir / "timing.csv", TIMING, resume_episode)
         self.logger: Logger | None = None
-        if backend == "csv" and resume_frames is not None:
-            _drop_csv_scalars_after(run_dir / "logs", resume_frames)
+        if backend == "csv":  # a fresh run drops every row an earlier run in this dir left
+            _drop_csv_scalars_after(run_dir / "logs", resume_frames or 0)
         if backend != "none":
             kwargs: dict[str, Any] = {}
             if backend == "wandb":

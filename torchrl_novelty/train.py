@@ -258,6 +258,9 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                           f"max_frames={cfg.budget.max_frames})")
     progress.stop_reason = None
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    # Until this run ends, an earlier summary (and, for a fresh run, an earlier run's winner) is not its own.
+    for name in ("summary.json",) if checkpoint else ("summary.json", "winner.pt"):
+        (run_dir / name).unlink(missing_ok=True)
 
     _seed(cfg.seed)
     parts = build(cfg, first_episode=progress.episode)
