@@ -52,3 +52,14 @@ def test_plots_command_names_files_with_a_prefix(solved_run, tmp_path, capsys):
 def test_plots_command_makes_no_directory_for_a_missing_run(tmp_path):
     assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "figs")]) == 1
     assert not (tmp_path / "figs").exists() and not (tmp_path / "nope").exists()
+
+
+@pytest.mark.parametrize("choice", ["reward=extrinsic", "novelty=rnd"])
+def test_a_winner_without_a_latent_code_gets_its_scores_plot_and_a_note(choice, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", choice, *TINY), run_dir)
+    assert (run_dir / "winner.pt").is_file()
+    assert main([str(run_dir), "--out", str(tmp_path / "figs")]) == 0  # it was an error, exit status 1
+    out, err = capsys.readouterr()
+    assert [p.name for p in (tmp_path / "figs").iterdir()] == ["scores.png"] and "wrote" in out
+    assert err.startswith("no latent plot: ")

@@ -30,7 +30,11 @@ from omegaconf import OmegaConf
 from torchrl_novelty.checkpoint import load_checkpoint
 from torchrl_novelty.metrics import read_metrics
 
-__all__ = ["plot_scores", "plot_latent", "plot_learning_curves", "latent_embedding", "main"]
+__all__ = ["NoLatentCode", "plot_scores", "plot_latent", "plot_learning_curves", "latent_embedding", "main"]
+
+
+class NoLatentCode(ValueError):
+    """A winner with no latent code to plot: the extrinsic baseline (no detector), RND or counts."""
 
 
 def _pyplot():
@@ -87,19 +91,23 @@ def latent_embedding(codes: np.ndarray, seed: int = 0) -> np.ndarray:
 
 
 def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
-    """Draws the latent codes of the winning episode's states against earlier states."""
+    """Draws the latent codes of the winning episode's states against earlier states.
+
+    Raises:
+        NoLatentCode: the run has no detector (``reward=extrinsic``) or one without a latent code.
+    """
     from torchrl_novelty.builders import make_detector
 
     winner = load_checkpoint(Path(run_dir) / "winner.pt")
     if winner.get("novelty") is None or "states" not in winner:
-        raise ValueError(f"{run_dir}/winner.pt holds no detector or no states to plot")
+        raise NoLatentCode(f"{run_dir}/winner.pt holds no detector or no states to plot")
     cfg = OmegaConf.create(winner["config"])
     states = winner["states"]
     detector = make_detector(cfg, states["winning"].shape[-1])
     prefix = "detector."
     detector.load_state_dict({k[len(prefix):]: v for k, v in winner["novelty"].items() if k.startswith(prefix)})
     if not hasattr(getattr(detector, "detector", detector), "encode"):
-        raise ValueError(f"the {cfg.novelty.name} detector of {run_dir} has no latent code to plot")
+        raise NoLatentCode(f"the {cfg.novelty.name} detector of {run_dir} has no latent code to plot")
     with torch.no_grad():
         codes = detector.encode(torch.cat([states["other"], states["winning"]])).numpy()
     points = latent_embedding(codes, seed=cfg.seed)
@@ -182,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         written = [plot_scores(args.run_dir, out / f"{stem}scores.png")]
         if (args.run_dir / "winner.pt").is_file():
             written.append(plot_latent(args.run_dir, out / f"{stem}latent.png"))
+    except NoLatentCode as err:
+        sys.stderr.write(f"no latent plot: {err}\n")
     except (FileNotFoundError, ValueError) as err:
         sys.stderr.write(f"error: {err}\n")
         return 1
