@@ -170,6 +170,13 @@ def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
         evaluate(tmp_path, temperature=temperature)
 
 
+@pytest.mark.parametrize("seed", [-1, 2**64, 1.5, True])
+def test_evaluate_rejects_bad_seeds_by_name(tmp_path, seed):
+    # numpy's "expected non-negative integer" or torch's "Overflow when unpacking long long" named no --seed
+    with pytest.raises(ValueError, match=f"seed must be None or an integer in \\[0, 2\\*\\*63\\); got {seed!r}"):
+        evaluate(tmp_path, seed=seed)
+
+
 def test_winning_temperature_needs_a_winner(tiny_cfg, tmp_path):
     train(tiny_cfg("budget.max_episodes=1"), tmp_path)
     with pytest.raises(ValueError, match="needs a winner.pt"):

@@ -66,6 +66,8 @@ def evaluate(
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63):
+        raise ValueError(f"seed must be None or an integer in [0, 2**63); got {seed!r}")
     if not (temperature is None or temperature == "winning"
             or (isinstance(temperature, (int, float)) and temperature > 0)):
         raise ValueError(f"temperature must be None (greedy), a number > 0 or 'winning'; got {temperature!r}")
