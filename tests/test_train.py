@@ -361,6 +361,14 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     assert summary["episodes"] == 4 and summary["stop_reason"] == "max_episodes"
 
 
+def test_a_solved_runs_frames_are_those_of_its_winning_episode_not_of_its_last_batch(tmp_path):
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, "collector.frames_per_batch=8",
+                      "collector.updates_per_batch=1")
+    summary = train(cfg, tmp_path)
+    last_row = read_metrics(tmp_path / "metrics.csv")[-1]
+    assert summary["solved"] and summary["frames"] == int(last_row["frames"]) != 0
+
+
 def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished_run(tiny_cfg, tmp_path,
                                                                                      monkeypatch):
     import torchrl_novelty.train as train_module

@@ -395,11 +395,13 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
 def _write_summary(
     run_dir: Path, cfg: DictConfig, parts: Components, progress: Progress, winning_score: float | None
 ) -> dict[str, Any]:
+    solved = progress.stop_reason == StopReason.SOLVED
     summary = {
-        "solved": progress.stop_reason == StopReason.SOLVED,
+        "solved": solved,
         "stop_reason": progress.stop_reason,
         "episodes": progress.episode,
-        "frames": progress.frames,
+        # frames to solve: the winning episode's last frame, not the end of the batch it came in
+        "frames": progress.episode_end_frame if solved else progress.frames,
         "updates": progress.updates,
         "winning_score": winning_score,
         "threshold": parts.threshold,
