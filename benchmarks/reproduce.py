@@ -165,9 +165,10 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
         args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
     else:
-        detector = [] if reward_mode_ignores("novelty", reward) else [f"novelty={novelty}"]
-        args = [f"env={env}", f"reward={reward}", f"timing={timing}", *detector, f"seed={seed}",
-                "logger.progress=false", "logger.backend=none", *extra]
+        read = [f"{key}={value}" for key, value in (("timing", timing), ("novelty", novelty))
+                if not reward_mode_ignores(key, reward)]  # run.py warns of the others
+        args = [f"env={env}", f"reward={reward}", *read, f"seed={seed}", "logger.progress=false",
+                "logger.backend=none", *extra]
     command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
     process = processes.start(command, delete_first=run_dir if status == "capped" else None)
     if process is None:
@@ -223,9 +224,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("overrides other than budget.* change the runs: give them a --tag, so their dirs differ")
     if not args.report_only:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, args.seeds))
-        # a reward mode that reads no novelty (the extrinsic baseline) gets one cell, not one per detector
-        cells = list(dict.fromkeys((env, reward, timing, "autoencoder" if reward_mode_ignores("novelty", reward)
-                                    else novelty, seed) for env, reward, timing, novelty, seed in cells))
+        # a reward mode that reads no novelty (the extrinsic baseline) gets one cell, not one per timing and
+        # detector: the defaults' (conf/config.yaml)
+        ignores = reward_mode_ignores
+        cells = list(dict.fromkeys(
+            (env, reward, "update" if ignores("timing", reward) else timing,
+             "autoencoder" if ignores("novelty", reward) else novelty, seed)
+            for env, reward, timing, novelty, seed in cells))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))
         try:

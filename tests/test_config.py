@@ -12,6 +12,7 @@ from conftest import TINY, make_config
 from torchrl_novelty.builders import build
 from torchrl_novelty.config import ConfigError, reward_mode_ignores, validate, with_legacy_defaults
 from torchrl_novelty.objectives import DualRewardDQNLoss
+from torchrl_novelty.train import train
 from torchrl_novelty.transforms import NoveltyReward
 
 ENVS = ("cartpole", "acrobot", "mountaincar", "lunarlander")
@@ -270,3 +271,13 @@ def test_the_keys_a_reward_mode_is_said_to_ignore_are_those_its_loss_does_not_re
     for key, kwarg in _LOSS_KWARGS.items():
         changes = _loss_value(mode, **{kwarg: _CHANGED[kwarg]}) != _loss_value(mode)
         assert changes == (key not in ignored), (mode, key)
+
+
+def test_the_extrinsic_baseline_trains_the_same_under_either_timing(tmp_path):
+    # so run.py names timing=... given with reward=extrinsic as a key that changes nothing
+    metrics = []
+    for timing in ("stored", "update"):
+        train(make_config("env=cartpole", *TINY, "reward=extrinsic", f"timing={timing}", "budget.max_episodes=2"),
+              tmp_path / timing)
+        metrics.append((tmp_path / timing / "metrics.csv").read_text())
+    assert metrics[0] == metrics[1] and reward_mode_ignores("timing", "extrinsic")

@@ -296,11 +296,12 @@ def test_a_run_that_exits_with_an_error_is_reported_with_its_exit_code(reproduce
     assert message.endswith(f"{outcome} (exit code 1: ['KeyboardInterrupt'])")
 
 
-def test_the_extrinsic_baseline_gets_no_detector_and_one_cell(reproduce):
-    assert reproduce.main(["--env", "acrobot", "--reward", "extrinsic", "intrinsic", "--timing", "update",
+def test_the_extrinsic_baseline_gets_no_timing_nor_detector_and_one_cell(reproduce, tmp_path):
+    assert reproduce.main(["--env", "acrobot", "--reward", "extrinsic", "intrinsic", "--timing", "update", "stored",
                            "--novelty", "autoencoder", "rnd", "--seeds", "0", "--jobs", "1"]) == 0
-    commands = sorted((process.command for process in reproduce.started), key=lambda command: command[3])
-    assert len(commands) == 3  # extrinsic once; intrinsic with each detector
-    extrinsic = next(command for command in commands if "reward=extrinsic" in command)
-    assert not any(arg.startswith("novelty=") for arg in extrinsic)  # run.py would warn that it is ignored
-    assert {"novelty=autoencoder", "novelty=rnd"} <= {arg for command in commands for arg in command}
+    commands = [process.command for process in reproduce.started]
+    assert len(commands) == 5  # extrinsic once; intrinsic with each timing and detector
+    (extrinsic,) = [command for command in commands if "reward=extrinsic" in command]
+    assert not any(arg.startswith(("novelty=", "timing=")) for arg in extrinsic)  # run.py would warn of them
+    assert f"hydra.run.dir={tmp_path / 'runs' / 'acrobot-extrinsic-update' / 'seed0'}" in extrinsic
+    assert {"novelty=rnd", "timing=stored"} <= {arg for command in commands for arg in command}

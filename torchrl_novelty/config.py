@@ -27,9 +27,9 @@ LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
 #: reward.mode -> the keys (a trailing dot: a whole group) its loss and components never read. A ``novelty=...``
-#: choice reads as ``novelty.``: the extrinsic baseline builds no detector.
+#: choice reads as ``novelty.``: the extrinsic baseline builds no detector, so when it would score does not matter.
 IGNORED_BY_REWARD_MODE = {
-    "extrinsic": ("reward.beta", "reward.gamma_intrinsic", "reward.intrinsic_episodic", "novelty."),
+    "extrinsic": ("reward.beta", "reward.gamma_intrinsic", "reward.intrinsic_episodic", "novelty.", "timing."),
     "intrinsic": ("agent.gamma", "reward.beta", "reward.intrinsic_episodic"),
     "sum": ("reward.gamma_intrinsic", "reward.intrinsic_episodic"),
     "dual": (),
