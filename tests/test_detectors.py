@@ -3,6 +3,7 @@ import math
 import pytest
 import torch
 from torch import nn
+from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_novelty.detectors import AutoEncoder
 
@@ -213,12 +214,22 @@ def test_normalized_integer_observations_are_standardised_not_wrapped_around():
     assert detector.normalize(obs).is_floating_point()
 
 
-def test_the_normalising_statistics_stay_float64_through_a_cast():
+def test_the_normalising_statistics_stay_float32_through_a_cast():
     detector = NormalizedObservations(AutoEncoder(2)).to(torch.bfloat16)
     assert next(detector.detector.parameters()).dtype == torch.bfloat16
     for batch in torch.randn(300, 128, 2):
         detector.stats.update(batch)  # in bf16 the count stopped at 32768 and the mean drifted
-    assert detector.stats.count.dtype == torch.float64 and detector.stats.count.item() == 300 * 128
+    assert detector.stats.count.dtype == torch.float32 and detector.stats.count.item() == 300 * 128
+
+
+def test_the_normalising_statistics_are_torchrls_float32_ones():
+    # as the runs with novelty.normalize_obs=true (rnd's and counts' default) were trained
+    torch.manual_seed(0)
+    detector, reference = NormalizedObservations(AutoEncoder(2)), RunningMeanStd(shape=(2,), epsilon=0.0)
+    obs = torch.randn(64, 2) * torch.tensor([0.5, 0.05])
+    detector.loss(obs)
+    reference.update(obs)
+    assert torch.equal(detector.normalize(obs), reference.normalize(obs).clamp(-5.0, 5.0))
 
 
 # --- Observations of another dtype ----------------------------------------------------------

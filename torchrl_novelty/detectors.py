@@ -20,7 +20,7 @@ from torch import nn
 from torchrl.modules import MLP
 
 from torchrl_novelty.checks import check_layer_sizes, check_positive_int
-from torchrl_novelty.statistics import Float64RunningMeanStd
+from torchrl_novelty.statistics import FixedDtypeRunningMeanStd
 
 __all__ = ["NoveltyDetector", "AutoEncoder", "RandomNetworkDistillation", "SimHashCounts", "NormalizedObservations"]
 
@@ -258,7 +258,7 @@ class NormalizedObservations(NoveltyDetector):
 
     Raw MountainCar velocity spans 0.14 while its position spans 1.8, so a
     squared error is dominated by position; standardising first gives every
-    sensor the same weight. The statistics (TorchRL's ``RunningMeanStd``, in float64) are
+    sensor the same weight. The statistics (TorchRL's ``RunningMeanStd``, float32 through a cast) are
     updated with the batches the detector is trained on (:meth:`loss`), so
     scoring never moves them.
 
@@ -282,11 +282,12 @@ class NormalizedObservations(NoveltyDetector):
         self.detector = detector
         self.n_features = detector.n_features
         self.clip = float(clip)
-        self.stats = Float64RunningMeanStd(shape=(detector.n_features,))
+        # float32, TorchRL's own dtype, which its runs used; a cast of the detector leaves it float32
+        self.stats = FixedDtypeRunningMeanStd(shape=(detector.n_features,), dtype=torch.float32)
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         """Standardised, clipped observations (identity scale until some data is seen), in the dtype of
-        floating ones (the statistics' float64 for integer ones)."""
+        floating ones (the statistics' float32 for integer ones)."""
         self._check_features(obs)
         if self.stats.count == 0:
             return obs

@@ -1,38 +1,42 @@
-"""Running statistics that stay float64 when the module holding them is cast."""
+"""Running statistics that keep their dtype when the module holding them is cast."""
 
 from __future__ import annotations
 
 import torch
 from torchrl.envs.transforms.rnd import RunningMeanStd
 
-__all__ = ["Float64RunningMeanStd"]
+__all__ = ["FixedDtypeRunningMeanStd"]
 
 
-class Float64RunningMeanStd(RunningMeanStd):
-    """TorchRL's :class:`~torchrl.envs.transforms.rnd.RunningMeanStd` in float64, from a count of 0.
+class FixedDtypeRunningMeanStd(RunningMeanStd):
+    """TorchRL's :class:`~torchrl.envs.transforms.rnd.RunningMeanStd` from a count of 0, in a dtype of its own.
 
-    A cast of the module that holds it (``.to(torch.bfloat16)``, ``.half()``, ``.double()``) leaves
-    it in float64 and only moves it to the new device: in bfloat16 the count would stop growing at
-    256 (or, counting whole batches, soon after) and the mean would drift.
+    A cast of the module that holds it (``.to(torch.bfloat16)``, ``.half()``, ``.double()``) only
+    moves it to the new device: in bfloat16 the count would stop growing at 256 (or, counting whole
+    batches, soon after) and the mean would drift. Anything else (``.to(device)``,
+    ``share_memory()``) reaches it as it reaches any module.
 
     Args:
         shape: the shape of one sample's statistics, ``()`` for scalars.
+        dtype: the statistics' dtype. Default float64; TorchRL's own is float32.
 
     Examples:
         >>> import torch
-        >>> from torchrl_novelty.statistics import Float64RunningMeanStd
+        >>> from torchrl_novelty.statistics import FixedDtypeRunningMeanStd
         >>> holder = torch.nn.Module()
-        >>> holder.stats = Float64RunningMeanStd()
+        >>> holder.stats = FixedDtypeRunningMeanStd()
         >>> _ = holder.to(torch.bfloat16)
         >>> holder.stats.update(torch.arange(512.0))
         >>> holder.stats.count.item(), holder.stats.count.dtype
         (512.0, torch.float64)
     """
 
-    def __init__(self, shape: tuple[int, ...] = ()) -> None:
+    def __init__(self, shape: tuple[int, ...] = (), dtype: torch.dtype = torch.float64) -> None:
         super().__init__(shape=shape, epsilon=0.0)
-        super()._apply(lambda tensor: tensor.double())
+        super()._apply(lambda tensor: tensor.to(dtype))
 
-    def _apply(self, fn, recurse: bool = True) -> Float64RunningMeanStd:
-        device = fn(torch.zeros((), dtype=torch.float64, device=self.mean.device)).device
-        return super()._apply(lambda tensor: tensor.to(device), recurse)
+    def _apply(self, fn, recurse: bool = True) -> FixedDtypeRunningMeanStd:
+        moved = fn(torch.zeros((), dtype=self.mean.dtype, device=self.mean.device))
+        if moved.dtype != self.mean.dtype:  # a cast: follow only its device
+            return super()._apply(lambda tensor: tensor.to(moved.device), recurse)
+        return super()._apply(fn, recurse)

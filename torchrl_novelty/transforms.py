@@ -11,7 +11,7 @@ from torchrl.data.tensor_specs import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from torchrl_novelty.detectors import NoveltyDetector
-from torchrl_novelty.statistics import Float64RunningMeanStd
+from torchrl_novelty.statistics import FixedDtypeRunningMeanStd
 
 __all__ = ["NoveltyReward"]
 
@@ -120,7 +120,7 @@ class NoveltyReward(Transform):
         super().__init__(in_keys=in_keys, out_keys=out_keys)
         self.detector = detector
         # float64 keeps the streaming stats exact over millions of errors, through a cast of the transform
-        self.stats = Float64RunningMeanStd()
+        self.stats = FixedDtypeRunningMeanStd(dtype=torch.float64)
         self.max_reward = float(max_reward)
         self.eps = float(eps)
         self.from_next = bool(from_next)
