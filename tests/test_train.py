@@ -164,6 +164,23 @@ def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2
 
 
+def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path, monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    first = train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
+
+    def second_ctrl_c(*args):
+        raise KeyboardInterrupt("SIGINT after a stop request: stopping without a checkpoint")
+
+    monkeypatch.setattr(train_module, "_finished_episodes", second_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 3})
+    assert not (tmp_path / "summary.json").exists()
+    monkeypatch.undo()
+    again = train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path)  # under its own budget
+    assert {k: v for k, v in again.items() if k != "machine"} == {k: v for k, v in first.items() if k != "machine"}
+
+
 @pytest.mark.parametrize("temperature", [0, -1.0, "hot"])
 def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
     with pytest.raises(ValueError, match="temperature must be None \\(greedy\\), a number > 0 or 'winning'"):

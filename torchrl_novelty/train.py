@@ -31,6 +31,7 @@ from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, c
                                         load_checkpoint, resume_override, run_dir_lock, save_checkpoint,
                                         save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
+from torchrl_novelty.envs import env_threshold
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.modules import NonFiniteActionValues
 from torchrl_novelty.runs import save_overrides
@@ -246,7 +247,12 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
     if progress.stop_reason in FINISHED_STOPS:
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
-            return json.loads((run_dir / "summary.json").read_text())
+            if (run_dir / "summary.json").is_file():
+                return json.loads((run_dir / "summary.json").read_text())
+            # a continuation that died (SIGKILL, a second Ctrl-C) had removed it; last.pt still holds the outcome
+            winner = run_dir / "winner.pt"
+            score = load_checkpoint(winner)["score"] if progress.stop_reason == StopReason.SOLVED else None
+            return _write_summary(run_dir, cfg, env_threshold(cfg.env.id, cfg.env.threshold), progress, score)
         problem = continuation_problem(run_dir, checkpoint)
         if problem:
             raise ConfigError(f"resume: {run_dir} {problem}")
@@ -379,7 +385,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                 f"non-finite action values at frame {progress.frames} (after update {progress.updates})")
             progress.stop_reason = StopReason.NON_FINITE
             save_last()
-            _write_summary(run_dir, cfg, parts, progress, winning_score)
+            _write_summary(run_dir, cfg, parts.threshold, progress, winning_score)
             raise NonFiniteError(f"{what}; checkpoint saved to {run_dir / 'last.pt'}") from None
         finally:
             bar.close()
@@ -389,11 +395,11 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
         save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
         if progress.stop_reason == StopReason.INTERRUPTED:
             log.warning("interrupted: resume with `python run.py %s`", resume_override(run_dir))
-        return _write_summary(run_dir, cfg, parts, progress, winning_score)
+        return _write_summary(run_dir, cfg, parts.threshold, progress, winning_score)
 
 
 def _write_summary(
-    run_dir: Path, cfg: DictConfig, parts: Components, progress: Progress, winning_score: float | None
+    run_dir: Path, cfg: DictConfig, threshold: float, progress: Progress, winning_score: float | None
 ) -> dict[str, Any]:
     solved = progress.stop_reason == StopReason.SOLVED
     summary = {
@@ -404,7 +410,7 @@ def _write_summary(
         "frames": progress.episode_end_frame if solved else progress.frames,
         "updates": progress.updates,
         "winning_score": winning_score,
-        "threshold": parts.threshold,
+        "threshold": threshold,
         "wall_time": progress.wall_time,
         "machine": cpu_model(),
         "env": cfg.env.id, "reward": cfg.reward.mode, "timing": cfg.timing.name, "seed": cfg.seed,
