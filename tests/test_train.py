@@ -142,7 +142,7 @@ def test_a_fresh_run_in_a_used_dir_leaves_nothing_of_the_earlier_run_for_its_own
     assert len(score_log.read_text().splitlines()) == 2  # this run's two episodes, not the earlier run's too
     played = []
     monkeypatch.setattr(evaluate_module, "evaluate", lambda *a, **k: played.append(k) or evaluate(*a, **k))
-    assert train(cartpole(20), tmp_path)["solved"]
+    assert train(cartpole(25), tmp_path)["solved"]
     evaluate_module.cached_evaluation(tmp_path, episodes=2)
     assert played  # the earlier winner's cached evaluation was not served for this one
 

@@ -11,6 +11,7 @@ whether it is above the env's threshold, and the share of episodes above it.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -106,8 +107,8 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
 
     The greedy evaluation is cached in ``eval.json``, the one at the winning
     temperature in ``eval_winning.json``. A cache of at least ``episodes``
-    episodes, written after ``winner.pt`` (not one of an earlier run in the
-    dir), is reused; ``episodes=0`` only reads the cache. Without a
+    episodes, of this ``winner.pt`` (its ``winner_sha256``; not the winner of an
+    earlier run in the dir), is reused; ``episodes=0`` only reads the cache. Without a
     ``winner.pt`` (an unsolved run, or a clone without checkpoints) the cache is
     returned as it is.
 
@@ -132,12 +133,15 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
     cache = run_dir / ("eval.json" if temperature is None else "eval_winning.json")
     winner = run_dir / "winner.pt"
     cached = json.loads(cache.read_text()) if cache.is_file() else None
-    if cached is not None and winner.is_file() and cache.stat().st_mtime < winner.stat().st_mtime:
-        cached = None  # the cache is of an earlier run's winner in this dir
-    if not winner.is_file() or episodes <= 0 or (
-            cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
+    if not winner.is_file():
         return cached
-    result = {k: v for k, v in evaluate(winner, episodes=episodes, temperature=temperature).items() if k != "returns"}
+    digest = hashlib.sha256(winner.read_bytes()).hexdigest()
+    if cached is not None and cached.get("winner_sha256", digest) != digest:  # (older caches: taken as they are)
+        cached = None  # the evaluation of an earlier run's winner in this dir
+    if episodes <= 0 or (cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
+        return cached
+    played = evaluate(winner, episodes=episodes, temperature=temperature)
+    result = {**{k: v for k, v in played.items() if k != "returns"}, "winner_sha256": digest}
     cache.write_text(json.dumps(result) + "\n")
     return result
 
