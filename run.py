@@ -116,22 +116,25 @@ def main(cfg: DictConfig) -> float:
     overrides = OverridesParser.create().parse_overrides(task_overrides)
     output_dir = Path(HydraConfig.get().runtime.output_dir)
     resumed = warn_of_ignored_overrides(cfg, overrides, output_dir)
-    try:
-        if not resumed:  # a resumed run keeps its saved config: nothing to check
-            check_env_override(cfg, overrides)
-        with StopRequest() as stop:  # from before the run is built: a signal at any time ends a serial sweep
+    serial = sweep and HydraConfig.get().launcher._target_.endswith(".BasicLauncher")
+    # From before the run is built: a signal at any time ends a serial sweep, whatever ends the job.
+    with StopRequest() as stop:
+        try:
+            if not resumed:  # a resumed run keeps its saved config: nothing to check
+                check_env_override(cfg, overrides)
             summary = train(cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides,
                             stop=stop)
-    except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        if sweep:
-            raise JobError(str(err)) from None
-        sys.exit(1)
-    log.info("%s", summary)
-    serial = sweep and HydraConfig.get().launcher._target_.endswith(".BasicLauncher")
-    if serial and stop.requested:  # also when the job ended for another reason in the episode it came in
+        except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            if sweep and not (serial and stop.requested):
+                raise JobError(str(err)) from None
+            summary = None
+    if serial and stop.requested:
         log.warning("stop request: ending the sweep; the same command with resume=auto and this hydra.sweep.dir continues it")
         sys.exit(INTERRUPTED_EXIT)
+    if summary is None:
+        sys.exit(1)
+    log.info("%s", summary)
     return -float(summary["episodes"] if summary["solved"] else cfg.budget.max_episodes + 1)
 
 

@@ -1,4 +1,5 @@
 import os
+import shlex
 import subprocess
 import sys
 
@@ -9,8 +10,8 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 import torchrl_novelty.checkpoint as checkpoint_module
 from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, continuation_problem,
-                                        find_checkpoint, load_checkpoint, run_dir_lock, save_checkpoint,
-                                        save_resumable)
+                                        find_checkpoint, load_checkpoint, resume_override, run_dir_lock,
+                                        save_checkpoint, save_resumable)
 
 
 def test_round_trip_with_weights_only(tmp_path):
@@ -112,3 +113,11 @@ def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):
             pass
     with run_dir_lock(tmp_path):  # released
         pass
+
+
+@pytest.mark.parametrize("path", ["runs/seed0", "sweep/0_env=cartpole,seed=0", "runs/it's $HOME x", 'a"b\\c'])
+def test_the_resume_hint_reads_back_as_the_run_dir_through_the_shell_and_hydra(path):
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    (argument,) = shlex.split(resume_override(path))  # $HOME kept: the shell quotes are single ones
+    assert OverridesParser.create().parse_override(argument).value() == path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -219,14 +220,16 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
 
 
 def resume_override(run_dir: str | Path) -> str:
-    """``resume=<run_dir>`` as a shell argument, quoted for Hydra and the shell where the path needs it.
+    """``resume=<run_dir>`` as one shell argument that Hydra reads back as ``run_dir``.
 
     A sweep's job dirs hold ``=`` and ``,`` (``0_env=cartpole,seed=0``), which Hydra's override
-    grammar reads as syntax unless the value is quoted.
+    grammar reads as syntax unless the value is quoted; the shell quotes keep ``$`` and spaces.
 
     Example:
         >>> print(resume_override("runs/seed0"), resume_override("sweep/0_env=cartpole,seed=0"))
-        resume=runs/seed0 "resume='sweep/0_env=cartpole,seed=0'"
+        resume=runs/seed0 'resume="sweep/0_env=cartpole,seed=0"'
     """
     path = str(run_dir)
-    return f"resume={path}" if re.fullmatch(r"[\w/.-]+", path) else f"\"resume='{path}'\""
+    if re.fullmatch(r"[\w/.-]+", path):
+        return f"resume={path}"
+    return shlex.quote("resume=\"" + path.replace('"', '\\"') + "\"")
