@@ -26,6 +26,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import json
 import logging
@@ -39,15 +40,17 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.checkpoint import CheckpointError, buffer_dirs, continuation_problem, load_checkpoint
+from torchrl_novelty.checkpoint import (CheckpointError, buffer_dirs, continuation_problem, hydra_override,
+                                        load_checkpoint)
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
 from torchrl_novelty.report import write_report
 from torchrl_novelty.signals import StopRequest
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"
+CONFIG = ROOT / "conf" / "config.yaml"
 TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
 FIGURES = ROOT / "benchmarks" / "results" / "figures"
 
@@ -102,6 +105,13 @@ class RunProcesses:
                 process.send_signal(signal.SIGTERM)
 
 
+@functools.lru_cache(maxsize=None)
+def _default_choices() -> dict[str, str]:
+    """The option conf/config.yaml's defaults list picks for each config group (``{"timing": "update", ...}``)."""
+    defaults = OmegaConf.load(CONFIG).defaults
+    return {key: value for item in defaults if isinstance(item, DictConfig) for key, value in item.items()}
+
+
 def _seeds(text: str) -> list[int]:
     """``--seeds``: ``0-19`` or ``0,3,5-7``; argparse turns the error into a one-line usage message."""
     seeds: list[int] = []
@@ -152,7 +162,7 @@ def _status(run_dir: Path, budget: list[str]) -> tuple[str, str | None]:
 
 def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str],
          tag: str | None, rerun_capped: bool = False) -> str:
-    parts = [env, reward, timing, None if novelty == "autoencoder" else novelty, tag]
+    parts = [env, reward, timing, None if novelty == _default_choices()["novelty"] else novelty, tag]
     cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
     budget = [item for item in extra if item.startswith("budget.")]
@@ -163,13 +173,13 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
         return (f"{run_dir.relative_to(ROOT)}: stopped by its budget and cannot continue: it {problem}. "
                 "--rerun-capped starts it afresh under the budget given")
     if status == "resumable":  # output_subdir=null: Hydra keeps the run's first .hydra/overrides.yaml
-        args = [f"resume={run_dir}", "hydra.output_subdir=null", *budget]
+        args = [hydra_override("resume", run_dir), "hydra.output_subdir=null", *budget]
     else:
         read = [f"{key}={value}" for key, value in (("timing", timing), ("novelty", novelty))
                 if not reward_mode_ignores(key, reward)]  # run.py warns of the others
         args = [f"env={env}", f"reward={reward}", *read, f"seed={seed}", "logger.progress=false",
                 "logger.backend=none", *extra]
-    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
+    command = [sys.executable, str(ROOT / "run.py"), *args, hydra_override("hydra.run.dir", run_dir)]
     process = processes.start(command, delete_first=run_dir if status == "capped" else None)
     if process is None:
         return f"{run_dir.relative_to(ROOT)}: not started (stop requested)"
@@ -225,11 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, args.seeds))
         # a reward mode that reads no novelty (the extrinsic baseline) gets one cell, not one per timing and
-        # detector: the defaults' (conf/config.yaml)
-        ignores = reward_mode_ignores
+        # detector: the defaults' (conf/config.yaml), which name its dir
+        ignores, default = reward_mode_ignores, _default_choices()
         cells = list(dict.fromkeys(
-            (env, reward, "update" if ignores("timing", reward) else timing,
-             "autoencoder" if ignores("novelty", reward) else novelty, seed)
+            (env, reward, default["timing"] if ignores("timing", reward) else timing,
+             default["novelty"] if ignores("novelty", reward) else novelty, seed)
             for env, reward, timing, novelty, seed in cells))
         # seeds outermost: every cell gets its first seeds before any cell gets many
         cells.sort(key=lambda cell: (cell[4], *cell[:4]))

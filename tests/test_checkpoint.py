@@ -115,7 +115,8 @@ def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):
         pass
 
 
-@pytest.mark.parametrize("path", ["runs/seed0", "sweep/0_env=cartpole,seed=0", "runs/it's $HOME x", 'a"b\\c'])
+@pytest.mark.parametrize("path", ["runs/seed0", "sweep/0_env=cartpole,seed=0", "runs/it's $HOME x", 'a"b\\c',
+                                  "runs/séed0", "runs/x\\", 'runs/x\\"y\\\\'])
 def test_the_resume_hint_reads_back_as_the_run_dir_through_the_shell_and_hydra(path):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 

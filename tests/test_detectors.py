@@ -176,9 +176,10 @@ def test_counts_hash_is_fixed_by_the_seed_and_saved():
     torch.testing.assert_close(c.novelty(obs), a.novelty(obs))
 
 
-def test_counts_rejects_a_bad_table_size():
-    with pytest.raises(ValueError, match=r"n_bits must be an integer in \[1, 24\]; got 40"):
-        SimHashCounts(2, n_bits=40)
+@pytest.mark.parametrize("n_bits", [40, 0, True])
+def test_counts_rejects_a_bad_table_size(n_bits):
+    with pytest.raises(ValueError, match=rf"n_bits must be an integer in \[1, 24\]; got {n_bits!r}"):
+        SimHashCounts(2, n_bits=n_bits)
 
 
 # --- NormalizedObservations ---------------------------------------------------------------

@@ -54,7 +54,7 @@ def test_gradients_reach_every_parameter_in_fp32():
                for p in network.trunk.parameters())
 
 
-@pytest.mark.parametrize("min_weights", [0, 1.5, "many"])
+@pytest.mark.parametrize("min_weights", [0, 1.5, "many", True])
 def test_bad_thresholds_are_refused(min_weights):
     with pytest.raises(ValueError, match=f"min_weights must be an integer >= 1; got {min_weights!r}"):
         bf16_large_linears(nn.Linear(2, 2), min_weights=min_weights)

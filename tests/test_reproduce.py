@@ -9,6 +9,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from conftest import ROOT, load_script
 from torchrl_novelty.checkpoint import save_checkpoint
@@ -19,7 +20,8 @@ class FakeProcess:
 
     def __init__(self, command, blocking=False, returncode=0):
         self.command, self.signals, self.returncode = command, [], returncode
-        self.run_dir = Path(next(arg.split("=", 1)[1] for arg in command if arg.startswith("hydra.run.dir=")))
+        (run_dir,) = [arg for arg in command if arg.startswith("hydra.run.dir=")]
+        self.run_dir = Path(OverridesParser.create().parse_override(run_dir).value())
         self._ended = threading.Event()
         if not blocking:
             self._ended.set()
@@ -67,6 +69,26 @@ def test_a_new_run_gets_its_cell_and_seed(reproduce, tmp_path):
             "budget.max_frames=100"} <= set(command)
     assert f"hydra.run.dir={tmp_path / 'runs' / 'acrobot-intrinsic-update-rnd-window' / 'seed3'}" in command
     assert message.endswith("solved after 3 episodes, 300 frames, 1 s")
+
+
+def test_a_tag_with_hydra_syntax_names_the_run_dir_hydra_reads(reproduce, tmp_path):
+    run_dir = tmp_path / "runs" / "acrobot-intrinsic-update-lr=1e-3,tau=0.1" / "seed0"
+    (run_dir / "buffer").mkdir(parents=True)
+    (run_dir / "last.pt").write_bytes(b"")
+    reproduce._run(reproduce.processes, "acrobot", "intrinsic", "update", "autoencoder", 0, [], "lr=1e-3,tau=0.1")
+    parsed = OverridesParser.create().parse_overrides(reproduce.started[-1].command[2:])
+    assert {item.key_or_group: item.value() for item in parsed}["resume"] == str(run_dir)  # it was a parse error
+    assert reproduce.started[-1].run_dir == run_dir
+
+
+def test_the_extrinsic_baseline_gets_one_cell_named_for_the_default_timing_and_detector(reproduce, monkeypatch):
+    cells = []
+    monkeypatch.setattr(reproduce, "_run_all", lambda found, args: cells.extend(found))
+    reproduce.main(["--env", "acrobot", "--reward", "extrinsic", "intrinsic", "--timing", "stored", "update",
+                    "--novelty", "autoencoder", "rnd", "--seeds", "0"])
+    assert sorted(cell for cell in cells if cell[1] == "extrinsic") == [("acrobot", "extrinsic", "update",
+                                                                         "autoencoder", 0)]
+    assert len(cells) == 5
 
 
 def test_an_interrupted_run_resumes_and_keeps_its_first_overrides(reproduce, tmp_path):

@@ -181,6 +181,54 @@ def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path, 
     assert {k: v for k, v in again.items() if k != "machine"} == {k: v for k, v in first.items() if k != "machine"}
 
 
+def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(tmp_path, monkeypatch):
+    import torchrl_novelty.evaluate as evaluate_module
+    import torchrl_novelty.train as train_module
+
+    assert train(make_config("env=cartpole", *TINY, "env.threshold=20"), tmp_path)["solved"]
+    evaluate_module.cached_evaluation(tmp_path, episodes=1)
+
+    def killed(*args):
+        raise KeyboardInterrupt("killed before its first checkpoint")
+
+    monkeypatch.setattr(train_module, "_finished_episodes", killed)
+    with pytest.raises(KeyboardInterrupt):
+        train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path)
+    left = {path.name for path in tmp_path.iterdir()}
+    assert not left & {"last.pt", "winner.pt", "summary.json", "eval.json"}, left
+    assert not buffer_dirs(tmp_path)
+    monkeypatch.undo()
+    # resume=auto started afresh; with the earlier run's last.pt it failed on its missing winner.pt
+    summary = train(make_config("env=cartpole", *TINY, "env.threshold=1000", "budget.max_episodes=1",
+                                "resume=auto"), tmp_path)
+    assert summary["episodes"] == 1 and not summary["solved"]
+
+
+def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path, monkeypatch):
+    import torchrl_novelty.train as train_module
+
+    train(make_config("env=cartpole", *TINY, "env.threshold=20"), tmp_path, overrides=["env.threshold=20"])
+    before = {path.name: path.read_bytes() for path in tmp_path.iterdir() if path.is_file()}
+
+    def failing_build(*args, **kwargs):
+        raise RuntimeError("out of memory")
+
+    monkeypatch.setattr(train_module, "build", failing_build)
+    with pytest.raises(RuntimeError, match="out of memory"):
+        train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path, overrides=["env.threshold=1000"])
+    assert {path.name: path.read_bytes() for path in tmp_path.iterdir() if path.is_file()} == before
+
+
+def test_a_continuation_that_cannot_load_its_buffer_keeps_the_finished_summary(tmp_path):
+    first = train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
+    (buffer,) = buffer_dirs(tmp_path)
+    for path in buffer.rglob("*metadata.json"):
+        path.unlink()  # a partly copied run dir
+    with pytest.raises(FileNotFoundError):
+        train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2})
+    assert json.loads((tmp_path / "summary.json").read_text()) == first
+
+
 @pytest.mark.parametrize("temperature", [0, -1.0, "hot"])
 def test_evaluate_rejects_bad_temperatures(tmp_path, temperature):
     with pytest.raises(ValueError, match="temperature must be None \\(greedy\\), a number > 0 or 'winning'"):
@@ -206,9 +254,10 @@ def test_evaluate_reads_the_online_network_of_last_pt(tiny_cfg, tmp_path):
     assert result["checkpoint"].endswith("last.pt") and len(result["returns"]) == 2
 
 
-def test_evaluate_rejects_bad_episode_counts(tmp_path):
-    with pytest.raises(ValueError, match="episodes must be an integer >= 1; got 0"):
-        evaluate(tmp_path, episodes=0)
+@pytest.mark.parametrize("episodes", [0, True, 2.0])
+def test_evaluate_rejects_bad_episode_counts(tmp_path, episodes):
+    with pytest.raises(ValueError, match=f"episodes must be an integer >= 1; got {episodes!r}"):
+        evaluate(tmp_path, episodes=episodes)
 
 
 @pytest.mark.parametrize("timing, stored", [("stored", True), ("update", False)])

@@ -1,3 +1,5 @@
+import functools
+
 import numpy as np
 import pytest
 import torch
@@ -81,7 +83,7 @@ def test_trans_serial_env_check():
 
 def test_trans_parallel_env_check():
     env = TransformedEnv(
-        ParallelEnv(2, lambda: GymEnv("CartPole-v1"), mp_start_method="fork"), _make_transform()
+        ParallelEnv(2, functools.partial(GymEnv, "CartPole-v1"), mp_start_method="fork"), _make_transform()
     )
     try:
         check_env_specs(env)

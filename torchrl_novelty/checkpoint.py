@@ -21,7 +21,7 @@ except ImportError:  # Windows: runs are not locked
 import torch
 from torchrl.data import ReplayBuffer
 
-__all__ = ["CheckpointError", "FORMAT", "resume_override", "save_checkpoint", "load_checkpoint", "find_checkpoint",
+__all__ = ["CheckpointError", "FORMAT", "hydra_override", "resume_override", "save_checkpoint", "load_checkpoint", "find_checkpoint",
            "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "Progress", "RunDirInUse",
            "run_dir_lock"]
 
@@ -193,6 +193,27 @@ def buffer_dirs(run_dir: str | os.PathLike) -> list[Path]:
     return sorted(path for path in Path(run_dir).glob("buffer*") if path.is_dir())
 
 
+def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> None:
+    """Removes from ``run_dir`` what a run starting there would otherwise be taken to have written.
+
+    A continuation loses its earlier ``summary.json`` until it ends (the report would read it as
+    the outcome of a running run). A fresh run in a used dir also loses the earlier run's
+    ``winner.pt``, ``last.pt`` with its buffer directories, and the cached evaluations.
+
+    Args:
+        run_dir: the run's directory.
+        continuing: whether the starting run resumes the one whose ``last.pt`` is there.
+    """
+    run_dir = Path(run_dir)
+    names = ("summary.json",) if continuing else ("summary.json", "winner.pt", "last.pt", "eval.json",
+                                                  "eval_winning.json")
+    for name in names:
+        (run_dir / name).unlink(missing_ok=True)
+    if not continuing:
+        for directory in buffer_dirs(run_dir):
+            shutil.rmtree(directory)
+
+
 def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> str | None:
     """Why the run in ``run_dir``, stopped by its budget, cannot go on under a larger one; ``None`` if it can.
 
@@ -219,17 +240,31 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
     return None
 
 
+def hydra_override(key: str, value: str | Path) -> str:
+    """``key=value`` for Hydra's override parser, with ``value`` read back verbatim.
+
+    A path of ASCII letters, digits and ``_/.-`` stays bare; any other (a sweep's job dir holds ``=``
+    and ``,``, Hydra's syntax) is double-quoted, escaped as Hydra's grammar wants: a ``"`` and the
+    backslashes before it or at the end of the value are escaped.
+
+    Example:
+        >>> print(hydra_override("resume", "runs/seed0"), hydra_override("resume", "sweep/0_env=cartpole,seed=0"))
+        resume=runs/seed0 resume="sweep/0_env=cartpole,seed=0"
+    """
+    text = str(value)
+    if re.fullmatch(r"[A-Za-z0-9_/.-]+", text):
+        return f"{key}={text}"
+    escaped = re.sub(r'(\\*)("|$)', lambda m: m.group(1) * 2 + ("\\" + m.group(2) if m.group(2) else ""), text)
+    return f'{key}="{escaped}"'
+
+
 def resume_override(run_dir: str | Path) -> str:
     """``resume=<run_dir>`` as one shell argument that Hydra reads back as ``run_dir``.
 
-    A sweep's job dirs hold ``=`` and ``,`` (``0_env=cartpole,seed=0``), which Hydra's override
-    grammar reads as syntax unless the value is quoted; the shell quotes keep ``$`` and spaces.
+    The Hydra quoting is :func:`hydra_override`'s; the shell quotes (single ones) keep ``$`` and spaces.
 
     Example:
         >>> print(resume_override("runs/seed0"), resume_override("sweep/0_env=cartpole,seed=0"))
         resume=runs/seed0 'resume="sweep/0_env=cartpole,seed=0"'
     """
-    path = str(run_dir)
-    if re.fullmatch(r"[\w/.-]+", path):
-        return f"resume={path}"
-    return shlex.quote("resume=\"" + path.replace('"', '\\"') + "\"")
+    return shlex.quote(hydra_override("resume", run_dir))

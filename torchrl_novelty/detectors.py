@@ -227,7 +227,7 @@ class SimHashCounts(NoveltyDetector):
     def __init__(self, n_features: int, n_bits: int = 16, seed: int = 0) -> None:
         super().__init__()
         check_positive_int("n_features", n_features)
-        if not isinstance(n_bits, int) or not 1 <= n_bits <= 24:
+        if not isinstance(n_bits, int) or isinstance(n_bits, bool) or not 1 <= n_bits <= 24:
             raise ValueError(f"n_bits must be an integer in [1, 24]; got {n_bits!r}")
         self.n_features = n_features
         generator = torch.Generator().manual_seed(seed)

@@ -16,8 +16,9 @@ class SeedEachEpisode(gym.Wrapper):
 
     Each episode's randomness then depends on the run's seed and the episode's
     index only, so a run resumed at an episode boundary replays exactly what an
-    uninterrupted run would have seen. A reset with a seed (TorchRL's ``env.set_seed(s)``)
-    starts the sequence again from seed ``s``, episode 0.
+    uninterrupted run would have seen. A reset with a seed ``s`` starts the sequence again: it is
+    episode 0 of seed ``s``. TorchRL's ``env.set_seed(s)`` makes such a reset, so, as with a plain
+    gymnasium env, the next ``reset()`` is episode 1.
 
     Args:
         env: the gymnasium env.

@@ -25,6 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.builders import make_actor
 from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
+from torchrl_novelty.checks import check_positive_int
 from torchrl_novelty.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
 
@@ -65,8 +66,7 @@ def evaluate(
         "above_threshold", "success_rate", "returns"}``: ``above_threshold`` says whether
         the mean is above the threshold, ``success_rate`` is the share of episodes that are.
     """
-    if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
+    check_positive_int("episodes", episodes)
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63):
         raise ValueError(f"seed must be None or an integer in [0, 2**63); got {seed!r}")
     if not (temperature is None or temperature == "winning"

@@ -15,6 +15,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from torchrl_novelty.checks import check_positive_int
+
 __all__ = ["BF16Linear", "bf16_large_linears"]
 
 #: Layers with fewer weights stay fp32 (the autoencoder's, the heads, the input layer).
@@ -67,8 +69,7 @@ def bf16_large_linears(module: nn.Module, min_weights: int = MIN_WEIGHTS) -> int
         >>> bf16_large_linears(DuelingQNetwork(2, 3))  # the 512x256 trunk layer
         1
     """
-    if not isinstance(min_weights, int) or min_weights < 1:
-        raise ValueError(f"min_weights must be an integer >= 1; got {min_weights!r}")
+    check_positive_int("min_weights", min_weights)
     swapped = 0
     for layer in module.modules():
         if type(layer) is nn.Linear and layer.weight.numel() >= min_weights:

@@ -14,7 +14,9 @@ class FixedDtypeRunningMeanStd(RunningMeanStd):
     A cast of the module that holds it (``.to(torch.bfloat16)``, ``.half()``, ``.double()``) only
     moves it to the new device: in bfloat16 the count would stop growing at 256 (or, counting whole
     batches, soon after) and the mean would drift. Anything else (``.to(device)``,
-    ``share_memory()``) reaches it as it reaches any module.
+    ``share_memory()``) reaches it as it reaches any module. ``dtype`` is the dtype of the running
+    mean, variance and count, which accumulate across batches; each batch's own mean and variance
+    are computed in float32, as TorchRL's ``update`` casts the batch to float32 first.
 
     Args:
         shape: the shape of one sample's statistics, ``()`` for scalars.

@@ -47,19 +47,19 @@ class ForeachSoftUpdate(SoftUpdate):
         if not 0 <= tau <= 1:  # SoftUpdate's own message names its eps = 1 - tau
             raise ValueError(f"tau must be between 0 and 1; got {tau!r}")
         super().__init__(loss_module, tau=tau)
+        # SoftUpdate's choice at construction, the keys its target view keeps: the targets of trained
+        # parameters (not buffers such as BatchNorm's integer count), each a tensor of its own
+        self._target_keys = [key if isinstance(key, tuple) else (key,) for key in self._targets.keys(True, True)]
+        self._source_keys = [(key[0][len("target_"):], *key[1:]) for key in self._target_keys]
         self._bind()
 
     def _bind(self) -> None:
         """Takes the loss's source and target leaves as they are now."""
         self._sources = self._targets = None  # SoftUpdate's cached views, rebuilt from the loss on next use
-        # SoftUpdate's choice at construction: the targets of trained parameters (not buffers such as
-        # BatchNorm's integer count), each a tensor of its own
-        targets = [key for key, updated in self._distinct_and_params.items() if updated]
-        sources = [(key[0][len("target_"):], *key[1:]) for key in targets]
         # The leaves themselves, not their .data: a later loss.to(...) or cast swaps the leaves' data in place.
-        self._source_leaves = [self._sources.get(key) for key in sources]
-        self._target_leaves = [self._targets.get(key) for key in targets]
-        self._probe = sources[0]
+        self._source_leaves = [self._sources.get(key) for key in self._source_keys]
+        self._target_leaves = [self._targets.get(key) for key in self._target_keys]
+        self._probe = self._source_keys[0]
 
     def _rebound(self) -> bool:
         """Whether the loss holds new leaves (``load_state_dict(assign=True)`` replaces every one)."""

@@ -28,8 +28,8 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, continuation_problem,
-                                        load_checkpoint, resume_override, run_dir_lock, save_checkpoint,
-                                        save_resumable)
+                                        discard_earlier_outputs, load_checkpoint, resume_override, run_dir_lock,
+                                        save_checkpoint, save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.envs import env_threshold
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
@@ -233,12 +233,11 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with run_dir_lock(run_dir):
-        if overrides is not None and checkpoint is None:
-            save_overrides(run_dir, overrides)
-        return _train(cfg, run_dir, checkpoint, stop)
+        return _train(cfg, run_dir, checkpoint, stop, overrides)
 
 
-def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRequest | None) -> dict[str, Any]:
+def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRequest | None,
+           overrides: Sequence[str] | None) -> dict[str, Any]:
     torch.set_num_threads(cfg.threads)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
     if progress.stop_reason == StopReason.NON_FINITE:  # what it diverged from is not a state to go on from
@@ -263,11 +262,6 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                           f"past the budget given (max_episodes={cfg.budget.max_episodes}, "
                           f"max_frames={cfg.budget.max_frames})")
     progress.stop_reason = None
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    # Until this run ends, an earlier summary (and, for a fresh run, an earlier run's winner) is not its own.
-    for name in ("summary.json",) if checkpoint else ("summary.json", "winner.pt"):
-        (run_dir / name).unlink(missing_ok=True)
-
     _seed(cfg.seed)
     parts = build(cfg, first_episode=progress.episode)
     # The batch is copied into the buffer at once, so the collector may reuse one tensordict.
@@ -293,6 +287,13 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
             )
         torch.set_rng_state(checkpoint["rng"]["torch"])
         random.setstate(checkpoint["rng"]["python"])
+    # Only now that the run is built (and restored) does the dir become this run's: a failure before
+    # leaves the earlier run's outputs as they were.
+    discard_earlier_outputs(run_dir, continuing=checkpoint is not None)
+    if overrides is not None and checkpoint is None:
+        save_overrides(run_dir, overrides)
+    config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    (run_dir / "config.yaml").write_text(config_yaml)
     metrics = MetricsWriter(run_dir, cfg.logger.backend, f"{cfg.env.name}_{cfg.reward.mode}",
                             resume_episode=progress.episode if checkpoint else None,
                             resume_frames=progress.frames if checkpoint else None)
@@ -308,7 +309,6 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
     stored_keys = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated")]
     if parts.novelty is not None and cfg.timing.name == "stored":
         stored_keys.append(("next", "intrinsic_reward"))
-    config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     start, wall_before = time.perf_counter(), progress.wall_time
 
     def save_last(with_buffer: bool = True) -> None:

@@ -104,11 +104,11 @@ class NoveltyReward(Transform):
                 "detector must have a novelty(obs) method (see torchrl_novelty.detectors); "
                 f"got {type(detector).__name__}"
             )
-        in_keys, out_keys = ([keys] if isinstance(keys, (str, tuple)) else list(keys) for keys in (in_keys, out_keys))
-        if len(in_keys) != 1 or len(out_keys) != 1:
+        super().__init__(in_keys=in_keys, out_keys=out_keys)  # a str or tuple is one (nested) key
+        if len(self.in_keys) != 1 or len(self.out_keys) != 1:
             raise ValueError(
-                f"NoveltyReward takes exactly one in_key and one out_key; got in_keys={in_keys}, "
-                f"out_keys={out_keys}"
+                f"NoveltyReward takes exactly one in_key and one out_key; got in_keys={self.in_keys}, "
+                f"out_keys={self.out_keys}"
             )
         if not max_reward > 0:
             raise ValueError(f"max_reward must be > 0; got {max_reward!r}")
@@ -117,9 +117,9 @@ class NoveltyReward(Transform):
         if stats_window is not None and (not isinstance(stats_window, int) or isinstance(stats_window, bool)
                                          or stats_window < 1):
             raise ValueError(f"stats_window must be None or an integer >= 1; got {stats_window!r}")
-        super().__init__(in_keys=in_keys, out_keys=out_keys)
         self.detector = detector
-        # float64 keeps the streaming stats exact over millions of errors, through a cast of the transform
+        # float64 keeps the running stats from drifting over millions of errors, through a cast of the
+        # transform (each batch's moments are float32: TorchRL's update casts the batch)
         self.stats = FixedDtypeRunningMeanStd(dtype=torch.float64)
         self.max_reward = float(max_reward)
         self.eps = float(eps)
