@@ -210,6 +210,7 @@ def test_normalized_integer_observations_are_standardised_not_wrapped_around():
     # e.g. Atari RAM bytes: standardised values were cast back to uint8 (-1.22 wrapped to 255, 1.22 to 1)
     detector = NormalizedObservations(AutoEncoder(2))
     obs = torch.tensor([[0, 10], [4, 30], [8, 50]], dtype=torch.uint8)
+    assert detector.normalize(obs).dtype == torch.float32  # before any statistics too (was uint8)
     detector.loss(obs)
     torch.testing.assert_close(detector.normalize(obs).float(), detector.normalize(obs.float()))
     assert detector.normalize(obs).is_floating_point()

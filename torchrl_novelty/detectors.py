@@ -290,7 +290,7 @@ class NormalizedObservations(NoveltyDetector):
         floating ones (the statistics' float32 for integer ones)."""
         self._check_features(obs)
         if self.stats.count == 0:
-            return obs
+            return obs if obs.is_floating_point() else obs.to(self.stats.mean.dtype)
         normalized = self.stats.normalize(obs).clamp(-self.clip, self.clip)
         return normalized.to(obs.dtype) if obs.is_floating_point() else normalized
 
