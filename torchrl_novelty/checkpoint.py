@@ -21,9 +21,9 @@ except ImportError:  # Windows: runs are not locked
 import torch
 from torchrl.data import ReplayBuffer
 
-__all__ = ["CheckpointError", "FORMAT", "hydra_override", "resume_override", "save_checkpoint", "load_checkpoint", "find_checkpoint",
-           "save_resumable", "buffer_dir", "buffer_dirs", "continuation_problem", "Progress", "RunDirInUse",
-           "run_dir_lock"]
+__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "continuation_problem",
+           "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint", "resume_override",
+           "run_dir_lock", "save_checkpoint", "save_resumable"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
