@@ -8,6 +8,9 @@ import subprocess
 import sys
 import time
 
+import pytest
+from omegaconf import OmegaConf
+
 from conftest import CONF, ROOT, TINY, run_app
 from torchrl_novelty.report import write_report
 
@@ -118,6 +121,22 @@ def test_optuna_sweeper_runs_the_search_space(tmp_path):
     best = (sweep / "optimization_results.yaml").read_text()
     assert "best_params" in best and "agent.lr" in best and "best_value: -" in best
     assert "reward.beta" not in best  # reward=intrinsic never reads it
+
+
+@pytest.mark.parametrize("search, novelty, searched", [
+    ("paper_knobs", "autoencoder", True), ("agent_knobs", "rnd", False), ("agent_knobs", "counts", False)])
+def test_the_search_spaces_sample_only_knobs_the_detector_has(search, novelty, searched):
+    # paper_knobs' latent size stopped a study with novelty=rnd or counts at trial 0 ("Could not override")
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose(config_name="config", overrides=[f"+search={search}", f"novelty={novelty}"],
+                      return_hydra_config=True)
+    params = cfg.hydra.sweeper.params
+    assert {"agent.lr", "buffer.batch_size", "agent.tau", "exploration.decay"} <= set(params)
+    assert ("novelty.latent_size" in params) == searched
+    for key in params:
+        assert OmegaConf.select(cfg, key, default="absent") != "absent", key
 
 
 def test_an_optuna_trial_that_fails_is_recorded_and_the_study_goes_on(tmp_path):

@@ -1,25 +1,12 @@
 # @package _global_
-# Optuna search over the knobs the authors tuned with a W&B random sweep (45 combinations):
+# Optuna search over the knobs the authors tuned with a W&B random sweep (45 combinations): the agent's
+# (search/agent_knobs.yaml) and the autoencoder's latent size, so novelty=autoencoder only (other
+# detectors have no latent_size: use +search=agent_knobs with them).
 #   python run.py -m +search=paper_knobs env=acrobot hydra.sweeper.n_trials=45
-# Each trial returns -(episodes to solve), an unsolved run counting budget.max_episodes + 1,
-# so Optuna maximises success first and speed second. reward.beta is not searched: only reward=sum and
-# reward=dual read it; there, add it on the command line: reward=sum 'reward.beta=interval(0.1,2.0)'.
 defaults:
-  - override /hydra/sweeper: optuna
+  - agent_knobs
 
 hydra:
-  sweep:
-    subdir: trial${hydra.job.num}   # the sampled values would make over-long dir names
   sweeper:
-    direction: maximize
-    n_trials: 45
-    n_jobs: 1
-    max_failure_rate: 1.0   # a trial that fails (a NaN, a bad value) is recorded FAIL and the study goes on
-    sampler:
-      seed: 0
     params:
-      agent.lr: tag(log, interval(1e-4, 1e-3))
-      buffer.batch_size: choice(64, 128, 256, 512)
-      agent.tau: tag(log, interval(1e-3, 1e-1))
-      exploration.decay: tag(log, interval(1e-6, 1e-4))
       novelty.latent_size: choice(1, 2, 3, 4)
