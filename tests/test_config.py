@@ -55,7 +55,7 @@ def test_every_combination_composes_and_builds(env, reward, timing):
     if has_novelty:
         parts.buffer.extend(td.reshape(-1))
         parts.buffer.extend(td.reshape(-1))
-        batch = parts.buffer.sample(4)
+        batch = parts.buffer.sample()  # buffer.batch_size (16 of the 6 stored, with replacement)
         loss = parts.dqn_loss(batch)["loss"] + parts.novelty_loss(batch)["loss_novelty"]
         assert torch.isfinite(loss)
 
