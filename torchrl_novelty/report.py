@@ -25,7 +25,7 @@ from omegaconf import OmegaConf
 
 from torchrl_novelty.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
 
-__all__ = ["PAPER", "wilson_interval", "write_report", "main"]
+__all__ = ["PAPER", "budget_text", "main", "wilson_interval", "write_report"]
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
@@ -78,7 +78,7 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
 
 
-def _budget(runs: list[RunRecord]) -> str:
+def budget_text(runs: list[RunRecord]) -> str:
     """The group's budgets, e.g. ``2000 ep`` or ``2000 ep; 2000 ep, 100k frames`` when runs differ."""
     budgets = set()
     for record in runs:
@@ -117,7 +117,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
         paper_rate = f"{rate_of_paper}%" + (f" ({_versus(rate_of_paper, low, high)})" if finished else "")
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
-        f"| {env}", reward, timing, extra or "–", _budget(runs), rate, paper_rate,
+        f"| {env}", reward, timing, extra or "–", budget_text(runs), rate, paper_rate,
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
         _median_iqr([r.summary["episodes"] for r in solved], exact=True),
         _median_iqr([r.summary["frames"] for r in solved]),
