@@ -91,6 +91,14 @@ def test_the_papers_rate_is_placed_against_our_interval(tmp_path, solved, verdic
     assert f"| 60% ({verdict}) |" in _row(write_report([tmp_path], None), "| CartPole")
 
 
+def test_the_papers_rate_is_not_compared_with_runs_at_another_threshold(tmp_path):
+    for seed in range(3):  # the authors' notebooks' Acrobot threshold; the paper's rate is at -100
+        write_run(tmp_path, f"s{seed}", {"env": {"id": "Acrobot-v1"}, "seed": seed},
+                  {**run_summary(seed > 0, 10, 100, -90.0 if seed else None), "threshold": -92.0},
+                  ["env.threshold=-92"])
+    assert "| 2/3 = 67% [21, 94] | 100% (at -100, not compared) |" in _row(write_report([tmp_path], None), "| Acrobot")
+
+
 def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
     write_run(tmp_path, "rnd", {"novelty": {"name": "rnd"}}, run_summary(True, 10, 100, -100.0))
     assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in _row(write_report([tmp_path], None))

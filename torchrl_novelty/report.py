@@ -115,6 +115,8 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     if paper is not None:
         rate_of_paper = paper[2] if timing == "stored" else paper[3]
         paper_rate = f"{rate_of_paper}%" + (f" ({_versus(rate_of_paper, low, high)})" if finished else "")
+        if any(r.summary.get("threshold", paper[0]) != paper[0] for r in finished):  # a rate at another bar
+            paper_rate = f"{rate_of_paper}% (at {paper[0]:g}, not compared)"
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", budget_text(runs), rate, paper_rate,
