@@ -5,9 +5,11 @@ import sys
 
 import pytest
 import torch
+from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from conftest import CONF
 import torchrl_novelty.checkpoint as checkpoint_module
 from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, continuation_problem,
                                         find_checkpoint, load_checkpoint, resume_override, run_dir_lock,
@@ -116,9 +118,10 @@ def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):
 
 
 @pytest.mark.parametrize("path", ["runs/seed0", "sweep/0_env=cartpole,seed=0", "runs/it's $HOME x", 'a"b\\c',
-                                  "runs/séed0", "runs/x\\", 'runs/x\\"y\\\\'])
+                                  "runs/séed0", "runs/x\\", 'runs/x\\"y\\\\', "10", "null", "1e-3",
+                                  "runs/${seed}", "a\\${x}\\"])
 def test_the_resume_hint_reads_back_as_the_run_dir_through_the_shell_and_hydra(path):
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
+    # "10" and "null" came back as a number and None; "${seed}" as the seed
     (argument,) = shlex.split(resume_override(path))  # $HOME kept: the shell quotes are single ones
-    assert OverridesParser.create().parse_override(argument).value() == path
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        assert compose(config_name="config", overrides=[argument]).resume == path

@@ -241,20 +241,29 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
 
 
 def hydra_override(key: str, value: str | Path) -> str:
-    """``key=value`` for Hydra's override parser, with ``value`` read back verbatim.
+    """``key=value`` for Hydra's override parser, with ``value`` read back as this very string.
 
-    A path of ASCII letters, digits and ``_/.-`` stays bare; any other (a sweep's job dir holds ``=``
-    and ``,``, Hydra's syntax) is double-quoted, escaped as Hydra's grammar wants: a ``"`` and the
-    backslashes before it or at the end of the value are escaped.
+    A value Hydra reads back unchanged stays bare; any other (a sweep's job dir holds ``=`` and
+    ``,``; ``10`` or ``null`` would come back as a number or ``None``) is double-quoted, escaped as
+    Hydra's grammar wants: a ``"`` and the backslashes before it or at the end of the value, and
+    ``${`` (which Hydra would interpolate).
 
     Example:
         >>> print(hydra_override("resume", "runs/seed0"), hydra_override("resume", "sweep/0_env=cartpole,seed=0"))
         resume=runs/seed0 resume="sweep/0_env=cartpole,seed=0"
     """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
     text = str(value)
-    if re.fullmatch(r"[A-Za-z0-9_/.-]+", text):
-        return f"{key}={text}"
-    escaped = re.sub(r'(\\*)("|$)', lambda m: m.group(1) * 2 + ("\\" + m.group(2) if m.group(2) else ""), text)
+    bare = f"{key}={text}"
+    try:
+        if re.fullmatch(r"[A-Za-z0-9_/.-]+", text) and OverridesParser.create().parse_override(bare).value() == text:
+            return bare
+    except HydraException:
+        pass
+    # the backslashes before a '"', a '${' or the end are doubled, and the '"' or '${' escaped
+    escaped = re.sub(r'(\\*)("|\$\{|\Z)', lambda m: m.group(1) * 2 + ("\\" + m.group(2) if m.group(2) else ""), text)
     return f'{key}="{escaped}"'
 
 
