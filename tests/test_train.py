@@ -185,8 +185,10 @@ def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(
     import torchrl_novelty.evaluate as evaluate_module
     import torchrl_novelty.train as train_module
 
-    assert train(make_config("env=cartpole", *TINY, "env.threshold=20"), tmp_path)["solved"]
+    train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
+    (tmp_path / "winner.pt").write_bytes((tmp_path / "last.pt").read_bytes())  # as if it had solved
     evaluate_module.cached_evaluation(tmp_path, episodes=1)
+    assert buffer_dirs(tmp_path) and (tmp_path / "eval.json").is_file()
 
     def killed(*args):
         raise KeyboardInterrupt("killed before its first checkpoint")
@@ -195,8 +197,8 @@ def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(
     with pytest.raises(KeyboardInterrupt):
         train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path)
     left = {path.name for path in tmp_path.iterdir()}
-    assert not left & {"last.pt", "winner.pt", "summary.json", "eval.json"}, left
-    assert not buffer_dirs(tmp_path)
+    assert not left & {"last.pt", "winner.pt", "summary.json", "eval.json", "overrides.yaml"}, left
+    assert not buffer_dirs(tmp_path)  # train() was given no overrides: the earlier run's are not this one's
     monkeypatch.undo()
     # resume=auto started afresh; with the earlier run's last.pt it failed on its missing winner.pt
     summary = train(make_config("env=cartpole", *TINY, "env.threshold=1000", "budget.max_episodes=1",
@@ -207,8 +209,9 @@ def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(
 def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path, monkeypatch):
     import torchrl_novelty.train as train_module
 
-    train(make_config("env=cartpole", *TINY, "env.threshold=20"), tmp_path, overrides=["env.threshold=20"])
-    before = {path.name: path.read_bytes() for path in tmp_path.iterdir() if path.is_file()}
+    train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
+    assert buffer_dirs(tmp_path)
+    before = {path.relative_to(tmp_path): path.read_bytes() for path in tmp_path.rglob("*") if path.is_file()}
 
     def failing_build(*args, **kwargs):
         raise RuntimeError("out of memory")
@@ -216,7 +219,7 @@ def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path
     monkeypatch.setattr(train_module, "build", failing_build)
     with pytest.raises(RuntimeError, match="out of memory"):
         train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path, overrides=["env.threshold=1000"])
-    assert {path.name: path.read_bytes() for path in tmp_path.iterdir() if path.is_file()} == before
+    assert {path.relative_to(tmp_path): path.read_bytes() for path in tmp_path.rglob("*") if path.is_file()} == before
 
 
 def test_a_continuation_that_cannot_load_its_buffer_keeps_the_finished_summary(tmp_path):

@@ -21,6 +21,8 @@ except ImportError:  # Windows: runs are not locked
 import torch
 from torchrl.data import ReplayBuffer
 
+from torchrl_novelty.runs import OVERRIDES_FILE
+
 __all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "continuation_problem",
            "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint", "resume_override",
            "run_dir_lock", "save_checkpoint", "save_resumable"]
@@ -198,7 +200,8 @@ def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> Non
 
     A continuation loses its earlier ``summary.json`` until it ends (the report would read it as
     the outcome of a running run). A fresh run in a used dir also loses the earlier run's
-    ``winner.pt``, ``last.pt`` with its buffer directories, and the cached evaluations.
+    ``winner.pt``, ``last.pt`` with its buffer directories, the cached evaluations and
+    ``overrides.yaml`` (the caller writes the new run's).
 
     Args:
         run_dir: the run's directory.
@@ -206,7 +209,7 @@ def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> Non
     """
     run_dir = Path(run_dir)
     names = ("summary.json",) if continuing else ("summary.json", "winner.pt", "last.pt", "eval.json",
-                                                  "eval_winning.json")
+                                                  "eval_winning.json", OVERRIDES_FILE)
     for name in names:
         (run_dir / name).unlink(missing_ok=True)
     if not continuing:

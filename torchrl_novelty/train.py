@@ -203,7 +203,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
             given on its command line). A run stopped by its budget at an episode's end then
             continues to the new one, as if it had been started with it.
         overrides: the command-line overrides that made ``cfg``. A fresh run saves them in
-            ``overrides.yaml``, once it holds the run dir (the report groups runs by them).
+            ``overrides.yaml`` once it is built (the report groups runs by them).
         stop: the stop request to poll, entered by the caller (``run.py`` spans a sweep's job with
             one, so that a signal before training starts, or in an episode that ends the run
             anyway, still ends the sweep). By default ``train`` makes its own.
