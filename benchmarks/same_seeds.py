@@ -6,8 +6,9 @@ overrides) shares at least ``--min-shared`` finished seeds with another cell, th
 
 - per seed, the episodes each cell took to solve (``–``: finished unsolved; ``…``: interrupted or
   running; blank: not run);
-- each cell against the baseline on the seeds both finished: both solve, only the baseline, only
-  the cell, neither; the exact two-sided sign test (McNemar's) on the seeds where they differ; and,
+- each cell against the baseline on the seeds both finished, each pair within the smaller of its
+  two budgets (a run given 400k frames that solved at 300k is unsolved against one capped at
+  150k): both solve, only the baseline, only the cell, neither; the exact two-sided sign test (McNemar's) on the seeds where they differ; and,
   on the seeds both solve, the median ratio of episodes to solve (cell / baseline).
 
 A cell run on seeds picked because the defaults failed on them (MountainCar's 38 and 40) is
@@ -23,6 +24,8 @@ import argparse
 import math
 import statistics
 from pathlib import Path
+
+from omegaconf import OmegaConf
 
 from torchrl_novelty.report import budget_text
 from torchrl_novelty.runs import RunRecord, collect_runs, group_runs
@@ -51,10 +54,28 @@ def outcome(record: RunRecord | None) -> str:
     return str(record.summary["episodes"]) if record.summary["solved"] else "–"
 
 
+def _budget(record: RunRecord) -> tuple[float, float]:
+    """The run's ``(max_episodes, max_frames)``, ``inf`` where uncapped."""
+    budget = OmegaConf.select(record.config, "budget", default=None) or {}
+    return budget.get("max_episodes") or math.inf, budget.get("max_frames") or math.inf
+
+
+def _solved_within(record: RunRecord, episodes: float, frames: float) -> bool:
+    """Whether the run solved within ``episodes`` and ``frames`` (a run given more may have solved later)."""
+    summary = record.summary
+    return summary["solved"] and summary["episodes"] <= episodes and summary["frames"] <= frames
+
+
 def paired(baseline: dict[int, RunRecord], other: dict[int, RunRecord]) -> dict[str, float | int]:
-    """The paired counts, sign test and median episode ratio of ``other`` against ``baseline``, by seed."""
+    """The paired counts, sign test and median episode ratio of ``other`` against ``baseline``, by seed.
+
+    Each pair is judged within the smaller of the two runs' budgets, episodes and frames each.
+    """
     shared = [seed for seed in baseline if seed in other and baseline[seed].finished and other[seed].finished]
-    solved = {seed: (baseline[seed].summary["solved"], other[seed].summary["solved"]) for seed in shared}
+    solved = {}
+    for seed in shared:
+        common = [min(pair) for pair in zip(_budget(baseline[seed]), _budget(other[seed]))]
+        solved[seed] = (_solved_within(baseline[seed], *common), _solved_within(other[seed], *common))
     counts = {name: sum(1 for pair in solved.values() if pair == want) for name, want in
               (("both", (True, True)), ("only_baseline", (True, False)), ("only_other", (False, True)),
                ("neither", (False, False)))}
@@ -68,18 +89,20 @@ def section(title: str, cells: dict[str, dict[int, RunRecord]]) -> list[str]:
     """Markdown lines for one env, reward and timing: the per-seed table and the paired comparisons."""
     names = list(cells)
     seeds = sorted({seed for runs in cells.values() for seed in runs})
-    lines = [f"## {title}", "", "Episodes to solve, per seed (`–` unsolved at the end of the "
-             "budget, `…` interrupted or running, blank: not run).", "",
+    lines = [f"## {title}", "", "Episodes to solve, per seed (`–` unsolved at the end of its "
+             "budget or diverged, `…` interrupted or running, blank: not run).", "",
              "| seed | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     lines += [f"| {seed} | " + " | ".join(outcome(cells[name].get(seed)) for name in names) + " |" for seed in seeds]
     baseline = cells[names[0]]
-    lines += ["", f"Against the defaults ({budget_text(list(baseline.values()))}), on the seeds both finished:", "",
+    lines += ["", f"Against the defaults ({budget_text(list(baseline.values()))}), on the seeds both finished, "
+              "each pair within the smaller of its two budgets:", "",
               "| cell | budget | seeds | both solve | only the defaults | only the cell | neither | sign test p | "
               "episodes to solve, median ratio (cell / defaults) |", "|---|---|---|---|---|---|---|---|---|"]
     for name in names[1:]:
         c = paired(baseline, cells[name])
         lines.append(f"| {name} | {budget_text(list(cells[name].values()))} | {c['shared']} | {c['both']} | "
-                     f"{c['only_baseline']} | {c['only_other']} | {c['neither']} | {c['p']:.3g} | {c['ratio']:.2f} |")
+                     f"{c['only_baseline']} | {c['only_other']} | {c['neither']} | {c['p']:.3g} | "
+                     + ("–" if math.isnan(c["ratio"]) else f"{c['ratio']:.2f}") + " |")
     return lines + [""]
 
 
