@@ -99,6 +99,11 @@ def test_the_papers_rate_is_not_compared_with_runs_at_another_threshold(tmp_path
     assert "| 2/3 = 67% [21, 94] | 100% (at -100, not compared) |" in _row(write_report([tmp_path], None), "| Acrobot")
 
 
+def test_runs_still_going_at_another_threshold_are_not_compared_either(tmp_path):
+    write_run(tmp_path, "s0", {"env": {"id": "Acrobot-v1", "threshold": -92.0}}, None, ["env.threshold=-92"])
+    assert "| 100% (at -100, not compared) |" in _row(write_report([tmp_path], None), "| Acrobot")
+
+
 def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
     write_run(tmp_path, "rnd", {"novelty": {"name": "rnd"}}, run_summary(True, 10, 100, -100.0))
     assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in _row(write_report([tmp_path], None))

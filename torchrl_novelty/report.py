@@ -88,6 +88,14 @@ def budget_text(runs: list[RunRecord]) -> str:
     return "; ".join(sorted(budgets))
 
 
+def _threshold(record: RunRecord, default: float) -> float:
+    """The run's success threshold: its summary's, else its config's, else (gymnasium's) ``default``."""
+    if record.summary and "threshold" in record.summary:
+        return record.summary["threshold"]
+    configured = OmegaConf.select(record.config, "env.threshold", default=None)
+    return default if configured is None else configured
+
+
 def _versus(paper_rate: int, low: float, high: float) -> str:
     """How the paper's success rate sits against our 95% interval: we beat it, match it or fall short."""
     if paper_rate < 100 * low:
@@ -115,7 +123,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     if paper is not None:
         rate_of_paper = paper[2] if timing == "stored" else paper[3]
         paper_rate = f"{rate_of_paper}%" + (f" ({_versus(rate_of_paper, low, high)})" if finished else "")
-        if any(r.summary.get("threshold", paper[0]) != paper[0] for r in finished):  # a rate at another bar
+        if any(_threshold(r, paper[0]) != paper[0] for r in runs):  # a rate at another bar
             paper_rate = f"{rate_of_paper}% (at {paper[0]:g}, not compared)"
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
@@ -196,7 +204,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "score: the winning episode's return, mean ± std over solved runs; episodes, frames and wall",
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold. Beside the paper's rate: beaten",
-        "(below our interval), matched (inside it) or short (above it).",
+        "(below our interval), matched (inside it) or short (above it); not compared where the runs",
+        "stopped at another threshold than the paper's.",
         "",
         f"Regenerate: `python -m torchrl_novelty.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
