@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
 import statistics
 from pathlib import Path
@@ -70,16 +71,19 @@ def q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float]
 
 def cached_q_range(record: RunRecord, episodes: int, margin: float) -> dict[str, float] | None:
     """:func:`q_range` from the run's ``value_bounds.json`` when taken with these settings at the frame the
-    run ended (not before a resume trained it further), else measured (and cached) where the run has its
-    ``last.pt``; ``None`` when it has neither."""
-    cache = record.path / CACHE
+    run ended (not before a resume trained it further) and, where the run has its ``last.pt``, of that very
+    file (``last_sha256``: a new run in the dir may end at the same frame), else measured (and cached) where
+    the run has its ``last.pt``; ``None`` when it has neither."""
+    cache, last = record.path / CACHE, record.path / "last.pt"
     settings = {"episodes": episodes, "margin": margin, "run_frames": record.summary["frames"]}
     cached = json.loads(cache.read_text()) if cache.is_file() else {}
-    if all(cached.get(key) == value for key, value in settings.items()):
+    digest = hashlib.sha256(last.read_bytes()).hexdigest() if last.is_file() else None
+    fresh = digest is None or cached.get("last_sha256", digest) == digest  # (older caches: taken as they are)
+    if fresh and all(cached.get(key) == value for key, value in settings.items()):
         return cached
-    if not (record.path / "last.pt").is_file():
+    if digest is None:
         return None
-    result = {**settings, **q_range(record, episodes, margin)}
+    result = {**settings, "last_sha256": digest, **q_range(record, episodes, margin)}
     cache.write_text(json.dumps(result) + "\n")
     return result
 

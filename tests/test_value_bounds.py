@@ -84,3 +84,12 @@ def test_bad_arguments_are_named(value_bounds, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         value_bounds.main([str(tmp_path), "--margin", "-1"])
     assert exit_info.value.code == 2 and "--margin -1" in capsys.readouterr().err
+
+
+def test_a_new_run_that_ends_at_the_same_frame_is_measured_again(value_bounds, tmp_path):
+    path = _run(tmp_path, 0, 700.0, solved=False)
+    value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
+    other = _run(tmp_path / "other", 0, 100.0, solved=False)
+    (other / "last.pt").replace(path / "last.pt")  # a fresh run in the dir, stopped at the same frame
+    cells = value_bounds.probe(value_bounds.collect_runs([tmp_path / "cell"]), episodes=2, margin=0.1)
+    assert [q["max"] for _, q in cells[CELL]] == [pytest.approx(100.0)]  # the old run's 700 was served
