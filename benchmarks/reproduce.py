@@ -26,7 +26,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import functools
 import itertools
 import json
 import logging
@@ -40,17 +39,17 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
 from torchrl_novelty.checkpoint import (CheckpointError, buffer_dirs, continuation_problem, hydra_override,
                                         load_checkpoint)
 from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
 from torchrl_novelty.report import write_report
+from torchrl_novelty.runs import default_choices
 from torchrl_novelty.signals import StopRequest
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"
-CONFIG = ROOT / "conf" / "config.yaml"
 TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
 FIGURES = ROOT / "benchmarks" / "results" / "figures"
 
@@ -105,13 +104,6 @@ class RunProcesses:
                 process.send_signal(signal.SIGTERM)
 
 
-@functools.lru_cache(maxsize=None)
-def _default_choices() -> dict[str, str]:
-    """The option conf/config.yaml's defaults list picks for each config group (``{"timing": "update", ...}``)."""
-    defaults = OmegaConf.load(CONFIG).defaults
-    return {key: value for item in defaults if isinstance(item, DictConfig) for key, value in item.items()}
-
-
 def _seeds(text: str) -> list[int]:
     """``--seeds``: ``0-19`` or ``0,3,5-7``; argparse turns the error into a one-line usage message."""
     seeds: list[int] = []
@@ -162,7 +154,7 @@ def _status(run_dir: Path, budget: list[str]) -> tuple[str, str | None]:
 
 def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: str, seed: int, extra: list[str],
          tag: str | None, rerun_capped: bool = False) -> str:
-    parts = [env, reward, timing, None if novelty == _default_choices()["novelty"] else novelty, tag]
+    parts = [env, reward, timing, None if novelty == default_choices()["novelty"] else novelty, tag]
     cell = "-".join(part for part in parts if part)
     run_dir = RUNS / cell / f"seed{seed}"
     budget = [item for item in extra if item.startswith("budget.")]
@@ -236,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         cells = list(itertools.product(args.env, args.reward, args.timing, args.novelty, args.seeds))
         # a reward mode that reads no novelty (the extrinsic baseline) gets one cell, not one per timing and
         # detector: the defaults' (conf/config.yaml), which name its dir
-        ignores, default = reward_mode_ignores, _default_choices()
+        ignores, default = reward_mode_ignores, default_choices()
         cells = list(dict.fromkeys(
             (env, reward, default["timing"] if ignores("timing", reward) else timing,
              default["novelty"] if ignores("novelty", reward) else novelty, seed)

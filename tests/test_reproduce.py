@@ -81,13 +81,16 @@ def test_a_tag_with_hydra_syntax_names_the_run_dir_hydra_reads(reproduce, tmp_pa
     assert reproduce.started[-1].run_dir == run_dir
 
 
-def test_the_extrinsic_baseline_gets_one_cell_named_for_the_default_timing_and_detector(reproduce, monkeypatch):
+@pytest.mark.parametrize("timing, novelty", [("update", "autoencoder"), ("stored", "rnd")])
+def test_the_extrinsic_baseline_gets_one_cell_named_for_the_default_timing_and_detector(reproduce, monkeypatch,
+                                                                                       timing, novelty):
     cells = []
     monkeypatch.setattr(reproduce, "_run_all", lambda found, args: cells.extend(found))
+    if timing != "update":  # as if conf/config.yaml's defaults list said so
+        monkeypatch.setattr(reproduce, "default_choices", lambda: {"timing": timing, "novelty": novelty})
     reproduce.main(["--env", "acrobot", "--reward", "extrinsic", "intrinsic", "--timing", "stored", "update",
                     "--novelty", "autoencoder", "rnd", "--seeds", "0"])
-    assert sorted(cell for cell in cells if cell[1] == "extrinsic") == [("acrobot", "extrinsic", "update",
-                                                                         "autoencoder", 0)]
+    assert sorted(cell for cell in cells if cell[1] == "extrinsic") == [("acrobot", "extrinsic", timing, novelty, 0)]
     assert len(cells) == 5
 
 

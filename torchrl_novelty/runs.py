@@ -22,8 +22,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
 
-__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "group_name", "group_runs", "save_overrides",
-           "saved_overrides"]
+__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "default_choices", "group_name", "group_runs",
+           "save_overrides", "saved_overrides"]
 
 log = logging.getLogger(__name__)
 
@@ -164,6 +164,19 @@ def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
             return compose(config_name="config", overrides=list(group_choices))
     except (HydraException, OmegaConfBaseException):  # a choice that no longer exists: no default
         return None
+
+
+def default_choices() -> dict[str, str]:
+    """The option conf/config.yaml's defaults list picks in each config group, e.g. ``{"timing": "update", ...}``.
+
+    Example:
+        >>> default_choices()["novelty"]
+        'autoencoder'
+    """
+    defaults = _default_config(())
+    if defaults is None:
+        raise FileNotFoundError(f"no app config at {_CONF / 'config.yaml'}")
+    return {group: str(OmegaConf.select(defaults, key)) for group, key in _GROUP_KEYS.items()}
 
 
 def _as_text(value: Any) -> str:
