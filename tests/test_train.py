@@ -511,15 +511,17 @@ def test_a_run_its_frame_cap_stopped_mid_episode_is_not_continued(tiny_cfg, tmp_
 
 def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(tiny_cfg, tmp_path):
     from torchrl_novelty.builders import build
-    from torchrl_novelty.train import _episode_intrinsic_score
+    from torchrl_novelty.train import _finished_episodes
 
     parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
     episodes = [parts.env.rollout(10, parts.policy, break_when_any_done=False) for _ in range(2)]
     for td in episodes:
+        td["next", "done"][-1] = True
         parts.buffer.extend(td)  # 20 frames into 16 slots: the second episode wraps around
     count = int(parts.novelty.count)
     expected = parts.episode_scorer.intrinsic_reward(episodes[1]["next", "observation"]).sum().item()
-    assert _episode_intrinsic_score(parts, frames_end=20, length=10) == pytest.approx(expected)
+    (row,) = _finished_episodes(parts, episodes[1], frames_before=10)
+    assert row["frames"] == 20 and row["length"] == 10 and row["intrinsic_score"] == pytest.approx(expected)
     assert int(parts.novelty.count) == count  # scoring does not move the statistics
 
     summary = train(tiny_cfg("budget.max_episodes=2"), tmp_path)

@@ -32,6 +32,7 @@ from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, c
                                         save_checkpoint, save_resumable)
 from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
 from torchrl_novelty.envs import env_threshold
+from torchrl_novelty.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
 from torchrl_novelty.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.modules import NonFiniteActionValues
 from torchrl_novelty.runs import save_overrides
@@ -110,11 +111,12 @@ def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: 
     rows = []
     ended = nxt["done"].reshape(-1).nonzero().reshape(-1).tolist()
     if ended:
-        _check_one_write_per_frame(parts, frames_before + batch.numel())
+        check_one_write_per_frame(parts.buffer, frames_before + batch.numel())
     for i in ended:
         frames_end, length = frames_before + i + 1, int(nxt["step_count"][i])
-        if parts.episode_scorer is not None:
-            intrinsic_score = _episode_intrinsic_score(parts, frames_end, length)
+        if parts.episode_scorer is not None:  # timing=update: its next states, scored by the detector as it is now
+            next_obs = episode_observations(parts.buffer, frames_end, length, ("next", "observation"))
+            intrinsic_score = parts.episode_scorer.intrinsic_reward(next_obs).sum().item()
         elif "episode_intrinsic_reward" in nxt.keys():
             intrinsic_score = float(nxt["episode_intrinsic_reward"][i])
         else:
@@ -122,44 +124,6 @@ def _finished_episodes(parts: Components, batch: TensorDictBase, frames_before: 
         rows.append({"frames": frames_end, "length": length, "score": float(nxt["episode_reward"][i]),
                      "intrinsic_score": intrinsic_score})
     return rows
-
-
-def _check_one_write_per_frame(parts: Components, frames: int) -> None:
-    """Episodes are looked up as frame k at k % capacity, which holds if every frame was written once, in order."""
-    written = parts.buffer.write_count
-    if written != frames:
-        raise RuntimeError(
-            f"the replay buffer counts {written} writes after {frames} frames; episode states are read "
-            "as frame k at position k % capacity, so each frame must be written once, in order"
-        )
-
-
-def _episode_positions(parts: Components, frames_end: int, length: int) -> torch.Tensor:
-    """Where the last ``length`` frames before ``frames_end`` sit in the buffer (frame k at k % capacity)."""
-    return torch.arange(frames_end - length, frames_end) % parts.buffer.storage.max_size
-
-
-def _episode_intrinsic_score(parts: Components, frames_end: int, length: int) -> float:
-    """timing=update: the episode's next states, scored in one batch by the detector as it is now."""
-    positions = _episode_positions(parts, frames_end, min(length, parts.buffer.storage.max_size))
-    next_obs = parts.buffer.storage[positions]["next", "observation"]
-    return parts.episode_scorer.intrinsic_reward(next_obs).sum().item()
-
-
-def _winning_and_other_states(
-    parts: Components, frames_end: int, length: int, seed: int, n_other: int = 2000
-) -> dict[str, torch.Tensor]:
-    """The winning episode's observations and a sample of those seen before it (for latent plots): those the
-    buffer still holds, so only the episode's last ``buffer.size`` states when it is longer than the buffer."""
-    capacity = parts.buffer.storage.max_size
-    length = min(length, capacity)
-    winning = _episode_positions(parts, frames_end, length)
-    first_kept = max(0, frames_end - capacity)
-    n_before = frames_end - length - first_kept
-    generator = torch.Generator().manual_seed(seed)
-    other = (first_kept + torch.randperm(n_before, generator=generator)[:n_other]) % capacity
-    observations = parts.buffer.storage[torch.cat([winning, other])]["observation"]
-    return {"winning": observations[:length].clone(), "other": observations[length:].clone()}
 
 
 def _mean(values: list[float]) -> float | None:
@@ -364,7 +328,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                             "frames": row["frames"], "score": row["score"],
                             "actor": parts.actor.state_dict(),
                             "novelty": parts.novelty.state_dict() if parts.novelty else None,
-                            "states": _winning_and_other_states(parts, row["frames"], row["length"], cfg.seed),
+                            "states": winning_and_other_states(parts.buffer, row["frames"], row["length"], cfg.seed),
                         })
                         break
                     if progress.episode >= max_episodes:
