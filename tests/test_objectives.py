@@ -175,7 +175,7 @@ def test_logcosh_does_not_overflow_on_large_errors():
     batch = _batch()
     batch["action"] = torch.tensor([0, 0])
     out = loss_fn(batch)
-    expected = ((1e4 - (1.0 + 0.9 * 0.0)) - math.log(2.0) + torch.log(torch.cosh(torch.tensor(1.0)))) / 2
+    expected = ((1e4 - (1.0 + 0.9 * 0.0)) - math.log(2.0) + math.log(math.cosh(1.0))) / 2
     torch.testing.assert_close(out["loss"], torch.tensor(expected, dtype=torch.float32))
 
 
