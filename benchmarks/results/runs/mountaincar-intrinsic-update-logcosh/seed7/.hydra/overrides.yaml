@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=7
+- logger.progress=false
+- logger.backend=none
+- agent.loss_function=logcosh
