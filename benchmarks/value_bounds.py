@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import hashlib
 import json
 import statistics
 from pathlib import Path
@@ -35,7 +34,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
-from torchrl_novelty.checkpoint import load_checkpoint
+from torchrl_novelty.checkpoint import checkpoint_sha256, load_checkpoint
 from torchrl_novelty.envs import make_env
 from torchrl_novelty.evaluate import load_actor
 from torchrl_novelty.runs import RunRecord, collect_runs, group_name, group_runs
@@ -77,7 +76,7 @@ def cached_q_range(record: RunRecord, episodes: int, margin: float) -> dict[str,
     cache, last = record.path / CACHE, record.path / "last.pt"
     settings = {"episodes": episodes, "margin": margin, "run_frames": record.summary["frames"]}
     cached = json.loads(cache.read_text()) if cache.is_file() else {}
-    digest = hashlib.sha256(last.read_bytes()).hexdigest() if last.is_file() else None
+    digest = checkpoint_sha256(last) if last.is_file() else None
     fresh = digest is None or cached.get("last_sha256", digest) == digest  # (older caches: taken as they are)
     if fresh and all(cached.get(key) == value for key, value in settings.items()):
         return cached

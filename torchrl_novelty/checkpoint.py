@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shlex
@@ -23,9 +24,9 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.runs import OVERRIDES_FILE
 
-__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "continuation_problem",
-           "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint", "resume_override",
-           "run_dir_lock", "save_checkpoint", "save_resumable"]
+__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "checkpoint_sha256",
+           "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint",
+           "resume_override", "run_dir_lock", "save_checkpoint", "save_resumable"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"
@@ -103,6 +104,11 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     torch.save({"format": FORMAT, **payload}, tmp)
     os.replace(tmp, path)
     return path
+
+
+def checkpoint_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a checkpoint file, hex: what a result cached beside it names it by."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:

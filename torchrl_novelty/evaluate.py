@@ -11,7 +11,6 @@ whether it is above the env's threshold, and the share of episodes above it.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.builders import make_actor
-from torchrl_novelty.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
+from torchrl_novelty.checkpoint import CheckpointError, checkpoint_sha256, find_checkpoint, load_checkpoint
 from torchrl_novelty.checks import check_positive_int
 from torchrl_novelty.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
@@ -135,7 +134,7 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
     cached = json.loads(cache.read_text()) if cache.is_file() else None
     if not winner.is_file():
         return cached
-    digest = hashlib.sha256(winner.read_bytes()).hexdigest()
+    digest = checkpoint_sha256(winner)
     if cached is not None and cached.get("winner_sha256", digest) != digest:  # (older caches: taken as they are)
         cached = None  # the evaluation of an earlier run's winner in this dir
     if episodes <= 0 or (cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
