@@ -25,7 +25,6 @@ import math
 import statistics
 from pathlib import Path
 
-from omegaconf import OmegaConf
 
 from torchrl_novelty.report import budget_text
 from torchrl_novelty.runs import RunRecord, collect_runs, group_runs
@@ -54,12 +53,6 @@ def outcome(record: RunRecord | None) -> str:
     return str(record.summary["episodes"]) if record.summary["solved"] else "–"
 
 
-def _budget(record: RunRecord) -> tuple[float, float]:
-    """The run's ``(max_episodes, max_frames)``, ``inf`` where uncapped."""
-    budget = OmegaConf.select(record.config, "budget", default=None) or {}
-    return budget.get("max_episodes") or math.inf, budget.get("max_frames") or math.inf
-
-
 def _solved_within(record: RunRecord, episodes: float, frames: float) -> bool:
     """Whether the run solved within ``episodes`` and ``frames`` (a run given more may have solved later)."""
     summary = record.summary
@@ -74,7 +67,7 @@ def paired(baseline: dict[int, RunRecord], other: dict[int, RunRecord]) -> dict[
     shared = [seed for seed in baseline if seed in other and baseline[seed].finished and other[seed].finished]
     solved = {}
     for seed in shared:
-        common = [min(pair) for pair in zip(_budget(baseline[seed]), _budget(other[seed]))]
+        common = [min(pair) for pair in zip(baseline[seed].budget, other[seed].budget)]
         solved[seed] = (_solved_within(baseline[seed], *common), _solved_within(other[seed], *common))
     counts = {name: sum(1 for pair in solved.values() if pair == want) for name, want in
               (("both", (True, True)), ("only_baseline", (True, False)), ("only_other", (False, True)),

@@ -1,3 +1,5 @@
+import math
+
 from conftest import run_summary, write_run
 from torchrl_novelty.runs import OVERRIDES_FILE, collect_runs, group_name, group_runs, saved_overrides
 
@@ -45,6 +47,14 @@ def test_a_number_given_as_an_int_groups_with_the_same_float(tmp_path):
         write_run(tmp_path, str(seed), {"seed": seed, "reward": {"mode": "sum", "beta": beta}}, SOLVED,
                   ["reward=sum", f"seed={seed}"] + ([] if seed == 0 else [f"reward.beta={beta}"]))
     assert _groups(tmp_path) == {"": ["0", "1", "2"], "reward.beta=0.5": ["3"]}
+
+
+def test_a_runs_budget_reads_uncapped_frames_as_inf_and_a_config_without_one_as_the_apps_defaults(tmp_path):
+    write_run(tmp_path, "capped", {"budget": {"max_episodes": 500, "max_frames": 100_000}})
+    write_run(tmp_path, "uncapped", {"seed": 1, "budget": {"max_episodes": 500, "max_frames": None}})
+    write_run(tmp_path, "bare", {"seed": 2})
+    budgets = {record.path.name: record.budget for record in collect_runs([tmp_path])}
+    assert budgets == {"capped": (500, 100_000), "uncapped": (500, math.inf), "bare": (2000, math.inf)}
 
 
 def test_a_key_older_runs_lack_reads_as_todays_default(tmp_path):

@@ -82,9 +82,8 @@ def budget_text(runs: list[RunRecord]) -> str:
     """The group's budgets, e.g. ``2000 ep`` or ``2000 ep; 2000 ep, 100k frames`` when runs differ."""
     budgets = set()
     for record in runs:
-        budget = OmegaConf.select(record.config, "budget", default=None) or {}
-        episodes, frames = budget.get("max_episodes", 2000), budget.get("max_frames")
-        budgets.add(f"{episodes} ep" + (f", {frames / 1000:g}k frames" if frames else ""))
+        episodes, frames = record.budget
+        budgets.add(f"{episodes} ep" + (f", {frames / 1000:g}k frames" if frames != math.inf else ""))
     return "; ".join(sorted(budgets))
 
 

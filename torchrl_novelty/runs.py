@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import math
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -92,6 +93,13 @@ class RunRecord:
     def name(self) -> str:
         """The run dir and its parent, e.g. ``cartpole-intrinsic-update/seed3``."""
         return f"{self.path.parent.name}/{self.path.name}"
+
+    @property
+    def budget(self) -> tuple[int, float]:
+        """``(max_episodes, max_frames)``, ``max_frames`` ``inf`` when uncapped; a config without them (a
+        hand-written one) has the app's defaults, 2000 episodes and no frame cap."""
+        budget = OmegaConf.select(self.config, "budget", default=None) or {}
+        return budget.get("max_episodes", 2000), budget.get("max_frames") or math.inf
 
     @property
     def finished(self) -> bool:
