@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import statistics
 from pathlib import Path
 
@@ -34,7 +33,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
-from torchrl_novelty.checkpoint import checkpoint_sha256, load_checkpoint
+from torchrl_novelty.checkpoint import cached_beside, load_checkpoint
 from torchrl_novelty.envs import make_env
 from torchrl_novelty.evaluate import load_actor
 from torchrl_novelty.runs import RunRecord, collect_runs, group_name, group_runs
@@ -73,18 +72,14 @@ def cached_q_range(record: RunRecord, episodes: int, margin: float) -> dict[str,
     run ended (not before a resume trained it further) and, where the run has its ``last.pt``, of that very
     file (``last_sha256``: a new run in the dir may end at the same frame), else measured (and cached) where
     the run has its ``last.pt``; ``None`` when it has neither."""
-    cache, last = record.path / CACHE, record.path / "last.pt"
     settings = {"episodes": episodes, "margin": margin, "run_frames": record.summary["frames"]}
-    cached = json.loads(cache.read_text()) if cache.is_file() else {}
-    digest = checkpoint_sha256(last) if last.is_file() else None
-    fresh = digest is None or cached.get("last_sha256", digest) == digest  # (older caches: taken as they are)
-    if fresh and all(cached.get(key) == value for key, value in settings.items()):
-        return cached
-    if digest is None:
-        return None
-    result = {**settings, "last_sha256": digest, **q_range(record, episodes, margin)}
-    cache.write_text(json.dumps(result) + "\n")
-    return result
+
+    def taken_so(cached: dict) -> bool:
+        return all(cached.get(key) == value for key, value in settings.items())
+
+    q = cached_beside(record.path / "last.pt", record.path / CACHE, "last_sha256", taken_so,
+                      lambda: {**settings, **q_range(record, episodes, margin)})
+    return q if q is not None and taken_so(q) else None
 
 
 def probe(records: list[RunRecord], episodes: int, margin: float) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:

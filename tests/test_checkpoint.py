@@ -1,3 +1,4 @@
+import json
 import os
 import shlex
 import subprocess
@@ -11,9 +12,33 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from conftest import CONF
 import torchrl_novelty.checkpoint as checkpoint_module
-from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, continuation_problem,
+from torchrl_novelty.checkpoint import (CheckpointError, RunDirInUse, buffer_dir, buffer_dirs, cached_beside,
+                                        continuation_problem,
                                         find_checkpoint, load_checkpoint, resume_override, run_dir_lock,
                                         save_checkpoint, save_resumable)
+
+
+def test_a_cache_beside_a_checkpoint_is_reused_only_for_that_very_file(tmp_path):
+    checkpoint, cache = tmp_path / "winner.pt", tmp_path / "eval.json"
+    measured = []
+
+    def ask(reusable=lambda cached: True, measure=True):
+        def measure_now():
+            measured.append(1)
+            return {"mean": float(len(measured))}
+        return cached_beside(checkpoint, cache, "winner_sha256", reusable, measure_now if measure else None)
+
+    assert ask() is None and not cache.exists()  # no checkpoint, no cache
+    checkpoint.write_bytes(b"first run's winner")
+    assert ask()["mean"] == 1.0 and ask()["mean"] == 1.0 and len(measured) == 1
+    assert ask(reusable=lambda cached: False)["mean"] == 2.0  # the question changed: measured again
+    checkpoint.write_bytes(b"a new run's winner")
+    assert ask(measure=False) is None  # the cache is of the other file
+    assert ask()["mean"] == 3.0
+    cache.write_text(json.dumps({"mean": -1.0}))  # written before caches named their checkpoint
+    assert ask() == {"mean": -1.0}
+    checkpoint.unlink()
+    assert ask(reusable=lambda cached: False) == {"mean": -1.0}  # nothing to check it against: as it is
 
 
 def test_round_trip_with_weights_only(tmp_path):

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import shlex
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,7 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.runs import OVERRIDES_FILE
 
-__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "checkpoint_sha256",
+__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside", "checkpoint_sha256",
            "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint",
            "resume_override", "run_dir_lock", "save_checkpoint", "save_resumable"]
 
@@ -109,6 +110,50 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
 def checkpoint_sha256(path: str | os.PathLike) -> str:
     """The SHA-256 of a checkpoint file, hex: what a result cached beside it names it by."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def cached_beside(
+    checkpoint: Path, cache: Path, digest_key: str, reusable: Callable[[dict[str, Any]], bool],
+    measure: Callable[[], dict[str, Any]] | None,
+) -> dict[str, Any] | None:
+    """A measurement of ``checkpoint`` kept in the JSON file ``cache``, which names it by its SHA-256.
+
+    The cache is reused when it names this very file under ``digest_key`` (a cache without
+    the key, written before caches named their checkpoint, is taken as it is) and
+    ``reusable(cache)``; else ``measure()`` is taken, saved with the digest and returned.
+    Without the checkpoint (an unsolved run, a clone without checkpoints) there is nothing
+    to check the cache against or to measure: it is returned as it is.
+
+    Args:
+        checkpoint: the file measured, e.g. a run's ``winner.pt``.
+        cache: the JSON file beside it.
+        digest_key: the cache's key for the checkpoint's digest, e.g. ``"winner_sha256"``.
+        reusable: whether a cache of this checkpoint answers the question asked now.
+        measure: the measurement, ``None`` to only read the cache.
+
+    Returns:
+        the cached or new measurement; ``None`` when there is none to give.
+
+    Example:
+        >>> import tempfile
+        >>> run_dir = Path(tempfile.mkdtemp())
+        >>> _ = (run_dir / "winner.pt").write_bytes(b"weights")
+        >>> ask = lambda: cached_beside(run_dir / "winner.pt", run_dir / "eval.json", "winner_sha256",
+        ...                             lambda cached: True, lambda: {"mean": -100.0})
+        >>> ask()["mean"], ask() == json.loads((run_dir / "eval.json").read_text())
+        (-100.0, True)
+    """
+    cached = json.loads(cache.read_text()) if cache.is_file() else None
+    if not checkpoint.is_file():
+        return cached
+    digest = checkpoint_sha256(checkpoint)
+    if cached is not None and cached.get(digest_key, digest) == digest and reusable(cached):
+        return cached
+    if measure is None:
+        return None
+    result = {**measure(), digest_key: digest}
+    cache.write_text(json.dumps(result) + "\n")
+    return result
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:

@@ -23,7 +23,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.builders import make_actor
-from torchrl_novelty.checkpoint import CheckpointError, checkpoint_sha256, find_checkpoint, load_checkpoint
+from torchrl_novelty.checkpoint import CheckpointError, cached_beside, find_checkpoint, load_checkpoint
 from torchrl_novelty.checks import check_positive_int
 from torchrl_novelty.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
@@ -131,18 +131,14 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
     run_dir = Path(run_dir)
     cache = run_dir / ("eval.json" if temperature is None else "eval_winning.json")
     winner = run_dir / "winner.pt"
-    cached = json.loads(cache.read_text()) if cache.is_file() else None
-    if not winner.is_file():
-        return cached
-    digest = checkpoint_sha256(winner)
-    if cached is not None and cached.get("winner_sha256", digest) != digest:  # (older caches: taken as they are)
-        cached = None  # the evaluation of an earlier run's winner in this dir
-    if episodes <= 0 or (cached is not None and cached["episodes"] >= episodes and "success_rate" in cached):
-        return cached
-    played = evaluate(winner, episodes=episodes, temperature=temperature)
-    result = {**{k: v for k, v in played.items() if k != "returns"}, "winner_sha256": digest}
-    cache.write_text(json.dumps(result) + "\n")
-    return result
+
+    def play() -> dict[str, Any]:
+        played = evaluate(winner, episodes=episodes, temperature=temperature)
+        return {k: v for k, v in played.items() if k != "returns"}
+
+    return cached_beside(winner, cache, "winner_sha256",
+                         lambda cached: episodes <= 0 or (cached["episodes"] >= episodes and "success_rate" in cached),
+                         play if episodes > 0 else None)
 
 
 def _play(
