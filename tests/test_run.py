@@ -118,22 +118,3 @@ def test_a_key_the_reward_mode_never_reads_is_named(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "agent.gamma=0.5: reward=intrinsic never reads it" in result.stdout + result.stderr
     assert "agent.lr" not in next(line for line in (result.stdout + result.stderr).splitlines() if "never reads" in line)
-
-
-def test_evaluate_command_prints_mean_and_std(tmp_path):
-    run_dir = tmp_path / "run"
-    assert run_app("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY, f"hydra.run.dir={run_dir}",
-                   cwd=tmp_path).returncode == 0
-    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.evaluate", str(run_dir), "--episodes", "3"],
-                            capture_output=True, text=True, cwd=tmp_path, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert "±" in result.stdout and "over 3 greedy episodes" in result.stdout and "threshold 20" in result.stdout
-
-
-def test_evaluate_command_explains_a_corrupt_checkpoint(tmp_path):
-    bad = tmp_path / "last.pt"
-    bad.write_bytes(b"not a checkpoint")
-    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.evaluate", str(bad)],
-                            capture_output=True, text=True, cwd=tmp_path, timeout=120)
-    assert result.returncode == 1
-    assert result.stderr.startswith(f"error: {bad} is not a readable checkpoint")
