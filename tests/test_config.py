@@ -114,7 +114,7 @@ def test_cuda_without_a_gpu_is_refused_before_anything_is_built():
 
 
 def test_missing_env_id_for_the_generic_env_is_named():
-    with pytest.raises(ConfigError, match="env.id"):
+    with pytest.raises(ConfigError, match=r"^env.id is not set: give it a gymnasium env id \(env.id=...\)$"):
         validate(make_config("env=gym"))
 
 
@@ -156,22 +156,24 @@ def test_logger_backend_without_its_package_says_what_to_install(monkeypatch):
         validate(make_config("logger.backend=tensorboard"))
 
 
-@pytest.mark.parametrize("novelty", ["autoencoder", "rnd", "counts"])
+@pytest.mark.parametrize("novelty, detector", [("autoencoder", "AutoEncoder"), ("rnd", "RandomNetworkDistillation"),
+                                             ("counts", "SimHashCounts")])
 @pytest.mark.parametrize("timing", ["stored", "update"])
-def test_every_detector_trains_and_resumes_in_the_loop(novelty, timing, tmp_path):
+def test_every_detector_trains_and_resumes_in_the_loop_as_if_never_stopped(novelty, detector, timing, tmp_path):
     from torchrl_novelty.checkpoint import load_checkpoint
-    from torchrl_novelty.train import train
 
     tiny = [o for o in TINY if not o.startswith("novelty.")] + (["novelty.hidden=[16]"] if novelty != "counts" else [])
-    cfg = make_config("env=cartpole", f"novelty={novelty}", f"timing={timing}", *tiny, "budget.max_episodes=3")
-    summary = train(cfg, tmp_path)
-    assert summary["episodes"] == 3 and summary["updates"] > 0
-    state = load_checkpoint(tmp_path / "last.pt")["state"]
-    assert ("novelty_optimizer" in state) == (novelty != "counts")
-    parts = build(cfg)
-    assert type(parts.novelty.detector).__name__ == (
-        "AutoEncoder" if novelty == "autoencoder" else "NormalizedObservations"
-    )
+    overrides = ["env=cartpole", f"novelty={novelty}", f"timing={timing}", *tiny]
+    built = build(make_config(*overrides)).novelty.detector
+    assert detector in (type(built).__name__, type(getattr(built, "detector", None)).__name__)
+    whole = train(make_config(*overrides, "budget.max_episodes=4"), tmp_path / "whole")
+    assert whole["episodes"] == 4 and whole["updates"] > 0
+    train(make_config(*overrides, "budget.max_episodes=2"), tmp_path / "cut")
+    assert ("novelty_optimizer" in load_checkpoint(tmp_path / "cut" / "last.pt")["state"]) == (novelty != "counts")
+    resumed = train(make_config(*overrides, f"resume={tmp_path / 'cut'}"), tmp_path / "ignored", budget={"max_episodes": 4})
+    assert (resumed["episodes"], resumed["frames"], resumed["updates"]) == \
+        (whole["episodes"], whole["frames"], whole["updates"])
+    assert (tmp_path / "cut" / "metrics.csv").read_text() == (tmp_path / "whole" / "metrics.csv").read_text()
 
 
 def test_counts_detector_counts_one_batch_per_update(tmp_path):
@@ -226,7 +228,8 @@ def test_update_window_experiment_rescores_sampled_batches_with_forgetting_stati
     cfg = make_config("env=mountaincar", "+experiment=update_window", *TINY, "budget.max_episodes=1")
     assert cfg.timing.name == "update" and cfg.novelty.stats_window == 25600
     parts = build(cfg)
-    assert parts.novelty.stats_window == 25600 and parts.episode_scorer is not None  # the buffer rescores
+    assert parts.novelty.stats_window == 25600
+    assert any(isinstance(t, NoveltyReward) for t in parts.buffer.transform)  # the buffer rescores each sample
     assert train(cfg, tmp_path)["episodes"] == 1
 
 

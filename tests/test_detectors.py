@@ -95,7 +95,7 @@ def test_bad_n_features_names_the_parameter(bad):
 
 
 def test_bad_latent_size_is_rejected():
-    with pytest.raises(ValueError, match="latent_size"):
+    with pytest.raises(ValueError, match=r"latent_size must be an integer >= 1; got 0"):
         AutoEncoder(4, latent_size=0)
 
 

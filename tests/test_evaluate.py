@@ -16,7 +16,10 @@ def test_evaluate_plays_the_winner_greedily(tmp_path):
     assert result["checkpoint"].endswith("winner.pt") and len(result["returns"]) == 3
     assert result["mean"] == pytest.approx(sum(result["returns"]) / 3)
     assert result["above_threshold"] == (result["mean"] > 20)
-    assert evaluate(tmp_path, episodes=3)["returns"] == result["returns"]  # greedy and seeded
+    assert result["temperature"] is None
+    assert evaluate(tmp_path, episodes=3)["returns"] == result["returns"]  # seeded
+    # greedy: what sampling from softmax(Q / T) plays as T -> 0, the argmax of Q
+    assert evaluate(tmp_path, episodes=3, temperature=1e-6)["returns"] == result["returns"]
 
 
 def test_evaluate_samples_at_the_winning_temperature_reproducibly(tmp_path):

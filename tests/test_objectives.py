@@ -417,10 +417,11 @@ def test_novelty_loss_keys_are_remappable():
     loss_fn.set_keys(observation=("agent", "obs"))
     td = TensorDict({("agent", "obs"): torch.randn(3, 4)}, batch_size=[3])
     assert loss_fn(td)["loss_novelty"].ndim == 0
-    with pytest.raises(KeyError, match="not found"):
+    with pytest.raises(KeyError, match=r"NoveltyLoss: key \('agent', 'obs'\) not found; got keys \['observation'\]"):
         loss_fn(TensorDict(observation=torch.randn(3, 4), batch_size=[3]))
 
 
 def test_novelty_loss_rejects_a_module_without_loss():
-    with pytest.raises(TypeError, match="loss"):
+    message = r"detector must have a loss\(obs\) method \(see torchrl_novelty.detectors\); got Linear"
+    with pytest.raises(TypeError, match=message):
         NoveltyLoss(nn.Linear(2, 2))

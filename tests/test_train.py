@@ -192,11 +192,16 @@ def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_
 
     def spy(parts, settings, progress):
         seen["stored"] = ("next", "intrinsic_reward") in parts.buffer.storage[:1].keys(True)
+        if not stored:  # a sampled batch's reward is the current detector's, with the statistics as they are now
+            batch = parts.buffer.sample()
+            rescored = parts.episode_scorer(batch.clone())  # frozen; shares the detector and statistics
+            seen["current"] = torch.equal(batch["next", "intrinsic_reward"], rescored["next", "intrinsic_reward"])
         return original(parts, settings, progress)
 
     monkeypatch.setattr(train_module, "_update", spy)
     train(tiny_cfg("budget.max_episodes=2", f"timing={timing}"), tmp_path)
     assert seen["stored"] == stored
+    assert seen.get("current", True)
 
 
 def test_non_finite_novelty_stops_with_where_and_when_after_a_checkpoint(tiny_cfg, tmp_path, monkeypatch):

@@ -5,7 +5,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torch import nn
-from torchrl.data import LazyTensorStorage, ReplayBuffer, TensorDictReplayBuffer
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement, TensorDictReplayBuffer
 from torchrl.envs import Compose, GymEnv, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 from torchrl.testing.mocking_classes import NestedCountingEnv
@@ -313,19 +313,24 @@ def test_stats_update_in_eval_mode():
 def test_replay_buffer_path_recomputes_the_reward_with_the_current_detector():
     detector = AutoEncoder(4)
     t = NoveltyReward(detector)
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=64)
-    rb.append_transform(t)
     data = _transitions(64)
+    t(data.clone())  # statistics of the untrained detector's errors, then held still
+    t.freeze()
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=64,
+                                sampler=SamplerWithoutReplacement(shuffle=False))  # every row, in order
+    rb.append_transform(t)
     rb.extend(data)
+    assert ("next", "intrinsic_reward") not in rb.storage[:].keys(True)  # stored without it: scored at sampling
     before = rb.sample()["next", "intrinsic_reward"]
+    torch.testing.assert_close(rb.sample()["next", "intrinsic_reward"], before)  # same detector: same rewards
     optim = torch.optim.Adam(detector.parameters(), lr=1e-2)
     for _ in range(50):
         optim.zero_grad()
         detector.loss(data["next", "observation"][:32]).backward()
         optim.step()
-    t.freeze()
-    after = t(data.clone())["next", "intrinsic_reward"]
-    assert not torch.allclose(before.sort(0).values, after.sort(0).values)
+    after = rb.sample()["next", "intrinsic_reward"]
+    torch.testing.assert_close(after, t(data.clone())["next", "intrinsic_reward"])  # the trained detector's
+    assert not torch.allclose(before, after)
 
 
 def test_clone_shares_the_detector_and_stats():
@@ -365,7 +370,8 @@ def test_missing_next_entry_is_explained():
 
 
 def test_detector_without_novelty_is_rejected():
-    with pytest.raises(TypeError, match="novelty"):
+    message = r"detector must have a novelty\(obs\) method \(see torchrl_novelty.detectors\); got Linear"
+    with pytest.raises(TypeError, match=message):
         NoveltyReward(nn.Linear(4, 4))
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
 
 from torchrl_novelty.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
@@ -76,15 +77,17 @@ def budget_left(budget: Mapping[str, Any], episodes: int, frames: int) -> bool:
     return episodes < budget["max_episodes"] and frames < (budget["max_frames"] or float("inf"))
 
 
-def _get(cfg: DictConfig, key: str) -> Any:
+def _get(cfg: DictConfig, key: str, allowed: str = "a value") -> Any:
     try:
         return OmegaConf.select(cfg, key, throw_on_missing=True)
-    except Exception as err:  # MissingMandatoryValue and interpolation errors
+    except MissingMandatoryValue:  # ``???`` in conf/
+        raise ConfigError(f"{key} is not set: give it {allowed} ({key}=...)") from None
+    except Exception as err:  # interpolation errors
         raise ConfigError(f"{key}: {err}".splitlines()[0]) from None
 
 
 def _require(cfg: DictConfig, key: str, ok: Callable[[Any], bool], allowed: str) -> Any:
-    value = _get(cfg, key)
+    value = _get(cfg, key, allowed)
     try:
         good = ok(value)
     except TypeError:
