@@ -95,14 +95,15 @@ def test_runs_the_notebook_on_the_requested_env_and_writes_its_episodes(notebook
 
 def test_same_seed_same_episodes(notebook, tmp_path, monkeypatch):
     monkeypatch.setenv("TF_USE_LEGACY_KERAS", "1")
-    runs = [main([str(notebook), "--env", "CartPole-v1", "--episodes", "2", "--seed", "4",
-                  "--out", str(tmp_path / name)]) for name in ("a", "b")]
+    runs = [main([str(notebook), "--env", "CartPole-v1", "--episodes", "2", "--seed", seed,
+                  "--out", str(tmp_path / name)]) for name, seed in (("a", "4"), ("b", "4"), ("other", "5"))]
     assert runs[0]["frames"] == runs[1]["frames"]
     episodes = []
-    for name in ("a", "b"):
+    for name in ("a", "b", "other"):
         with (tmp_path / name / "metrics.csv").open() as f:
             episodes.append([{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)])
     assert episodes[0] == episodes[1]
+    assert episodes[2] != episodes[0]  # the seed reaches the env: equal episodes are not the notebook's constant
 
 
 def test_interrupted_run_keeps_its_episodes(tmp_path, monkeypatch):

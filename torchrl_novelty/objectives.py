@@ -108,8 +108,13 @@ class DualRewardDQNLoss(LossModule):
         >>> out = loss_fn(batch)
         >>> sorted(out.keys())
         ['loss', 'loss_extrinsic', 'loss_intrinsic']
+        >>> optimizer = torch.optim.Adam(loss_fn.parameters(), lr=1e-3)
         >>> out["loss"].backward()
-        >>> target_updater.step()
+        >>> optimizer.step()
+        >>> target = loss_fn.target_value_network_params.clone()
+        >>> target_updater.step()  # the target moves tau of the way to the stepped online network
+        >>> bool((loss_fn.target_value_network_params != target).any())
+        True
     """
 
     @dataclass

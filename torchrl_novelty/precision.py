@@ -36,10 +36,15 @@ class BF16Linear(nn.Linear):
         >>> import torch
         >>> from torch import nn
         >>> from torchrl_novelty.precision import BF16Linear
+        >>> _ = torch.manual_seed(0)
         >>> layer = nn.Linear(512, 256)
         >>> layer.__class__ = BF16Linear
-        >>> layer(torch.zeros(256, 512)).dtype, layer(torch.zeros(512)).dtype
-        (torch.float32, torch.float32)
+        >>> x = torch.randn(256, 512)
+        >>> fp32 = nn.functional.linear(x, layer.weight, layer.bias)
+        >>> layer(x).dtype  # a large batch runs in bfloat16 and comes back as fp32
+        torch.float32
+        >>> torch.allclose(layer(x), fp32, atol=1e-5), torch.allclose(layer(x[:1]), fp32[:1], atol=1e-5)
+        (False, True)
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
