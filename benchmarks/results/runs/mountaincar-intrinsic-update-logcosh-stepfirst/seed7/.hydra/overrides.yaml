@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=7
+- logger.progress=false
+- logger.backend=none
+- agent.loss_function=logcosh
+- timing.detector_step_first=true

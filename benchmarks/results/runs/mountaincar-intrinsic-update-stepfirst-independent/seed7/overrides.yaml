@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=7
+- logger.progress=false
+- logger.backend=none
+- timing.detector_step_first=true
+- agent.target_init=independent
