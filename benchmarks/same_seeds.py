@@ -25,7 +25,6 @@ import math
 import statistics
 from pathlib import Path
 
-
 from torchrl_novelty.report import budget_text
 from torchrl_novelty.runs import RunRecord, collect_runs, group_runs
 

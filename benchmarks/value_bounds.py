@@ -74,12 +74,12 @@ def cached_q_range(record: RunRecord, episodes: int, margin: float) -> dict[str,
     the run has its ``last.pt``; ``None`` when it has neither."""
     settings = {"episodes": episodes, "margin": margin, "run_frames": record.summary["frames"]}
 
-    def taken_so(cached: dict) -> bool:
+    def matches_settings(cached: dict) -> bool:
         return all(cached.get(key) == value for key, value in settings.items())
 
-    q = cached_beside(record.path / "last.pt", record.path / CACHE, "last_sha256", taken_so,
+    q = cached_beside(record.path / "last.pt", record.path / CACHE, "last_sha256", matches_settings,
                       lambda: {**settings, **q_range(record, episodes, margin)})
-    return q if q is not None and taken_so(q) else None
+    return q if q is not None and matches_settings(q) else None
 
 
 def probe(records: list[RunRecord], episodes: int, margin: float) -> dict[str, list[tuple[RunRecord, dict[str, float]]]]:

@@ -25,9 +25,9 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.runs import OVERRIDES_FILE
 
-__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside", "checkpoint_sha256",
-           "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "hydra_override", "load_checkpoint",
-           "resume_override", "run_dir_lock", "save_checkpoint", "save_resumable"]
+__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
+           "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "hydra_override",
+           "load_checkpoint", "resume_override", "run_dir_lock", "save_checkpoint", "save_resumable"]
 
 #: Tag stored in every checkpoint this package writes.
 FORMAT = "torchrl_novelty.checkpoint/1"

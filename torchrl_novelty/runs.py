@@ -97,9 +97,9 @@ class RunRecord:
     @property
     def budget(self) -> tuple[int, float]:
         """``(max_episodes, max_frames)``, ``max_frames`` ``inf`` when uncapped; a config without them (a
-        hand-written one) has the app's defaults, 2000 episodes and no frame cap."""
-        budget = OmegaConf.select(self.config, "budget", default=None) or {}
-        return budget.get("max_episodes", 2000), budget.get("max_frames") or math.inf
+        hand-written one) reads today's defaults, as any key a run lacks does."""
+        episodes, frames = (_setting(self, f"budget.{key}") for key in ("max_episodes", "max_frames"))
+        return episodes, frames or math.inf
 
     @property
     def finished(self) -> bool:
@@ -187,6 +187,21 @@ def default_choices() -> dict[str, str]:
     return {group: str(OmegaConf.select(defaults, key)) for group, key in _GROUP_KEYS.items()}
 
 
+def _setting(record: RunRecord, key: str) -> Any:
+    """``key``'s value in the run's config, else in today's config composed with the run's group choices."""
+    value = OmegaConf.select(record.config, key, default=ABSENT)
+    if value is not ABSENT:
+        return value
+    defaults = _default_config(_group_overrides(record.group_choices))
+    return None if defaults is None else OmegaConf.select(defaults, key)
+
+
+def _group_overrides(choices: dict[str, str]) -> tuple[str, ...]:
+    """The Hydra overrides that pick these group choices, e.g. ``("env=acrobot", "+experiment=paper")``."""
+    return tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUP_KEYS]
+                        + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
+
+
 def _as_text(value: Any) -> str:
     if isinstance(value, DictConfig):
         value = value.get("name", value)
@@ -197,9 +212,7 @@ def _as_text(value: Any) -> str:
 
 def _today(choices: dict[str, str], key: str) -> str:
     """``key``'s value in today's config composed with these group choices."""
-    groups = tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUP_KEYS]
-                          + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
-    defaults = _default_config(groups)
+    defaults = _default_config(_group_overrides(choices))
     return _as_text(None if defaults is None else OmegaConf.select(defaults, key))
 
 
