@@ -21,11 +21,11 @@ from hydra.core.override_parser.types import Override
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.checkpoint import CheckpointError
-from torchrl_novelty.config import ConfigError, reward_mode_ignores
-from torchrl_novelty.runs import OVERRIDES_FILE, saved_overrides
-from torchrl_novelty.signals import StopRequest
-from torchrl_novelty.train import NonFiniteError, train
+from torchrl_novelty.app.checkpoint import CheckpointError
+from torchrl_novelty.app.config import ConfigError, reward_mode_ignores
+from torchrl_novelty.app.rundir import saved_overrides
+from torchrl_novelty.app.signals import StopRequest
+from torchrl_novelty.app.train import NonFiniteError, train
 
 log = logging.getLogger("run")
 
@@ -83,10 +83,6 @@ def warn_of_ignored_overrides(cfg: DictConfig, overrides: list[Override], output
     resumed = resumed_dir(cfg.get("resume"))
     if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
         resumed = output_dir
-        if not (output_dir / OVERRIDES_FILE).is_file():  # Hydra has just rewritten .hydra/ with this launch's
-            log.warning("resume: %s has no %s (an older version's run): the overrides it was started with, and so "
-                        "those ignored now, are unknown; it keeps the config it was started with", output_dir,
-                        OVERRIDES_FILE)
     if resumed:
         ignored = ignored_on_resume(overrides, saved_overrides(resumed))
         if ignored:

@@ -28,8 +28,8 @@ import statistics
 import sys
 from pathlib import Path
 
-from torchrl_novelty.metrics import read_metrics
-from torchrl_novelty.runs import RunRecord, collect_runs, group_name, group_runs
+from torchrl_novelty.app.metrics import read_metrics
+from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_name, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "failure_modes.md"

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from throughput import git_commit
 
-from torchrl_novelty.metrics import cpu_model
+from torchrl_novelty.app.metrics import cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "parallel_scaling.md"

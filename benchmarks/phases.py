@@ -1,7 +1,7 @@
 """Where a frame's time goes: CPU ms per phase of our loop beside the plain-PyTorch loop.
 
 Both loops run at the paper's settings (intrinsic reward, ``timing=update``) for
-``--frames`` frames. Ours is ``torchrl_novelty.train.train`` itself, unchanged:
+``--frames`` frames. Ours is ``torchrl_novelty.app.train.train`` itself, unchanged:
 its components are wrapped so that each call ends a phase (the collector's
 iteration, the buffer's ``extend`` and ``sample``, the two losses, the optimizer
 steps, the target update); whatever runs between them is "loop rest" (building
@@ -31,8 +31,8 @@ from unittest import mock
 import torch
 from hydra import compose, initialize_config_dir
 
-import torchrl_novelty.train as train_module
-from torchrl_novelty.builders import Components
+import torchrl_novelty.app.train as train_module
+from torchrl_novelty.app.builders import Components
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "phases.md"

@@ -11,7 +11,7 @@ not committed) starts afresh, its old files deleted, only with ``--rerun-capped`
 parallel (one torch thread each). SIGTERM or Ctrl-C (or ``--stop-after`` minutes) starts no more runs and
 passes SIGTERM on to the runs in flight, which save a resumable checkpoint; a run not started keeps its files.
 At the end (and with ``--report-only``) the report is rebuilt from every run dir found, with its learning
-curves, as ``python -m torchrl_novelty.report`` does (the command is in the report).
+curves, as ``python -m torchrl_novelty.analysis.report`` does (the command is in the report).
 
 Examples:
     python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
@@ -41,12 +41,13 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from torchrl_novelty.checkpoint import (CheckpointError, buffer_dirs, continuation_problem, hydra_override,
-                                        load_checkpoint)
-from torchrl_novelty.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
-from torchrl_novelty.report import write_report
-from torchrl_novelty.runs import default_choices
-from torchrl_novelty.signals import StopRequest
+from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
+from torchrl_novelty.app.rundir import buffer_dirs, continuation_problem
+from torchrl_novelty.app.overrides import hydra_override
+from torchrl_novelty.app.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
+from torchrl_novelty.analysis.report import write_report
+from torchrl_novelty.analysis.runs import default_choices
+from torchrl_novelty.app.signals import StopRequest
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "benchmarks" / "results" / "runs"

@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from torchrl_novelty.metrics import read_metrics
+from torchrl_novelty.app.metrics import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -25,8 +25,8 @@ import math
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.report import budget_text
-from torchrl_novelty.runs import RunRecord, collect_runs, group_runs
+from torchrl_novelty.analysis.report import budget_text
+from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "same_seeds.md"

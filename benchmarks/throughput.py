@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from torchrl_novelty.metrics import cpu_model
+from torchrl_novelty.app.metrics import cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "throughput.md"
@@ -39,7 +39,7 @@ torch.set_num_threads({threads})
 impl, env_id, env_name, frames, intrinsic, knobs = {args!r}
 if impl in ("ours", "baseline"):
     from hydra import compose, initialize_config_dir
-    from torchrl_novelty.train import train
+    from torchrl_novelty.app.train import train
     overrides = [f"env={{env_name}}", "reward=" + ("intrinsic" if intrinsic else "extrinsic"),
                  f"budget.max_frames={{frames}}", "logger.progress=false", "logger.backend=none",
                  "logger.checkpoint_every=0", "threads={threads}", *knobs]

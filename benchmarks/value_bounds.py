@@ -33,10 +33,11 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
-from torchrl_novelty.checkpoint import cached_beside, load_checkpoint
-from torchrl_novelty.envs import make_env
-from torchrl_novelty.evaluate import load_actor
-from torchrl_novelty.runs import RunRecord, collect_runs, group_name, group_runs
+from torchrl_novelty.app.rundir import cached_beside
+from torchrl_novelty.app.checkpoint import load_checkpoint
+from torchrl_novelty.app.envs import make_env
+from torchrl_novelty.app.evaluate import load_actor
+from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_name, group_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "value_bounds.md"

@@ -5,7 +5,7 @@ calls that policy able to complete the task. That episode was played with
 Boltzmann exploration, at the temperature the schedule had reached. This plays
 every ``winner.pt`` under the given cell dirs ``--episodes`` times greedily and
 ``--episodes`` times at its winning temperature (fresh seeds, the same for
-both), with the cache of :func:`torchrl_novelty.evaluate.cached_evaluation`
+both), with the cache of :func:`torchrl_novelty.app.evaluate.cached_evaluation`
 (the greedy one is the report's), and writes, per cell, the share of replayed
 episodes above the threshold.
 
@@ -19,8 +19,8 @@ import argparse
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.evaluate import cached_evaluation
-from torchrl_novelty.runs import collect_runs
+from torchrl_novelty.app.evaluate import cached_evaluation
+from torchrl_novelty.analysis.runs import collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"

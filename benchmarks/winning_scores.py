@@ -24,9 +24,9 @@ import math
 import statistics
 from pathlib import Path
 
-from torchrl_novelty.metrics import read_metrics
-from torchrl_novelty.report import PAPER
-from torchrl_novelty.runs import RunRecord, collect_runs
+from torchrl_novelty.app.metrics import read_metrics
+from torchrl_novelty.analysis.report import PAPER
+from torchrl_novelty.analysis.runs import RunRecord, collect_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "winning_scores.md"

@@ -31,7 +31,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from torchrl_novelty import AutoEncoder, NoveltyLoss, NoveltyReward
-from torchrl_novelty.envs import make_env
+from torchrl_novelty.app.envs import make_env
 
 
 def train(frames: int = 200_000, frames_per_batch: int = 2048, beta: float = 1.0, epochs: int = 4,

@@ -56,7 +56,7 @@ def run_app(*args: str, cwd: Path, timeout: float = 120) -> subprocess.Completed
 def write_run(root: Path, name: str, config: dict | None = None, summary: dict | None = None,
               overrides: list[str] | None = None) -> Path:
     """A run dir as a run leaves it: ``config.yaml`` (``config`` merged over an intrinsic MountainCar
-    run, seed 0), and where given ``summary.json`` and Hydra's ``.hydra/overrides.yaml``."""
+    run, seed 0), and where given ``summary.json`` and ``overrides.yaml``."""
     path = root / name
     path.mkdir(parents=True)
     base = {"seed": 0, "env": {"id": "MountainCar-v0"}, "reward": {"mode": "intrinsic"}, "timing": {"name": "update"}}
@@ -64,8 +64,7 @@ def write_run(root: Path, name: str, config: dict | None = None, summary: dict |
     if summary is not None:
         (path / "summary.json").write_text(json.dumps(summary))
     if overrides is not None:
-        (path / ".hydra").mkdir()
-        (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
+        (path / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
     return path
 
 

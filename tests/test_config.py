@@ -9,10 +9,10 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from conftest import TINY, make_config
-from torchrl_novelty.builders import build
-from torchrl_novelty.config import ConfigError, reward_mode_ignores, validate, with_legacy_defaults
+from torchrl_novelty.app.builders import build
+from torchrl_novelty.app.config import ConfigError, reward_mode_ignores, validate, with_legacy_defaults
 from torchrl_novelty.objectives import DualRewardDQNLoss
-from torchrl_novelty.train import train
+from torchrl_novelty.app.train import train
 from torchrl_novelty.transforms import NoveltyReward
 
 ENVS = ("cartpole", "acrobot", "mountaincar", "lunarlander")
@@ -160,7 +160,7 @@ def test_logger_backend_without_its_package_says_what_to_install(monkeypatch):
                                              ("counts", "SimHashCounts")])
 @pytest.mark.parametrize("timing", ["stored", "update"])
 def test_every_detector_trains_and_resumes_in_the_loop_as_if_never_stopped(novelty, detector, timing, tmp_path):
-    from torchrl_novelty.checkpoint import load_checkpoint
+    from torchrl_novelty.app.checkpoint import load_checkpoint
 
     tiny = [o for o in TINY if not o.startswith("novelty.")] + (["novelty.hidden=[16]"] if novelty != "counts" else [])
     overrides = ["env=cartpole", f"novelty={novelty}", f"timing={timing}", *tiny]
@@ -177,13 +177,13 @@ def test_every_detector_trains_and_resumes_in_the_loop_as_if_never_stopped(novel
 
 
 def test_counts_detector_counts_one_batch_per_update(tmp_path):
-    from torchrl_novelty.train import train
+    from torchrl_novelty.app.train import train
 
     tiny = [o for o in TINY if not o.startswith("novelty.")]
     cfg = make_config("env=cartpole", "novelty=counts", *tiny, "budget.max_episodes=2")
     summary = train(cfg, tmp_path)
     parts = build(cfg)
-    from torchrl_novelty.checkpoint import load_checkpoint
+    from torchrl_novelty.app.checkpoint import load_checkpoint
 
     parts.novelty.load_state_dict(load_checkpoint(tmp_path / "last.pt")["state"]["novelty"])
     assert int(parts.novelty.detector.detector.counts.sum()) == 16 * summary["updates"]
@@ -191,7 +191,7 @@ def test_counts_detector_counts_one_batch_per_update(tmp_path):
 
 @pytest.mark.parametrize("timing", ["stored", "update"])
 def test_paper_experiment_reproduces_the_authors_choices(timing, tmp_path):
-    from torchrl_novelty.train import train
+    from torchrl_novelty.app.train import train
 
     cfg = make_config("env=cartpole", "+experiment=paper", f"timing={timing}", *TINY, "budget.max_episodes=2")
     parts = build(cfg)
@@ -223,7 +223,7 @@ def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
 
 
 def test_update_window_experiment_rescores_sampled_batches_with_forgetting_statistics(tmp_path):
-    from torchrl_novelty.train import train
+    from torchrl_novelty.app.train import train
 
     cfg = make_config("env=mountaincar", "+experiment=update_window", *TINY, "budget.max_episodes=1")
     assert cfg.timing.name == "update" and cfg.novelty.stats_window == 25600
@@ -234,7 +234,7 @@ def test_update_window_experiment_rescores_sampled_batches_with_forgetting_stati
 
 
 def test_stored_window_experiment_scores_in_the_env_with_forgetting_statistics(tmp_path):
-    from torchrl_novelty.train import train
+    from torchrl_novelty.app.train import train
 
     cfg = make_config("env=mountaincar", "+experiment=stored_window", *TINY, "budget.max_episodes=1")
     assert cfg.timing.name == "stored" and cfg.novelty.stats_window == 2000

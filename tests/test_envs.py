@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from torchrl_novelty.detectors import AutoEncoder
-from torchrl_novelty.envs import check_env_id, env_threshold, make_env
+from torchrl_novelty.app.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.transforms import NoveltyReward
 
 

@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from torchrl_novelty.episodes import (check_one_write_per_frame, episode_observations, episode_positions,
+from torchrl_novelty.app.episodes import (check_one_write_per_frame, episode_observations, episode_positions,
                                       winning_and_other_states)
 
 

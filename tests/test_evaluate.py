@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from conftest import TINY, make_config
-from torchrl_novelty.evaluate import evaluate, main
-from torchrl_novelty.train import train
+from torchrl_novelty.app.evaluate import evaluate, main
+from torchrl_novelty.app.train import train
 
 
 def test_evaluate_plays_the_winner_greedily(tmp_path):
@@ -23,7 +23,7 @@ def test_evaluate_plays_the_winner_greedily(tmp_path):
 
 
 def test_evaluate_samples_at_the_winning_temperature_reproducibly(tmp_path):
-    from torchrl_novelty.evaluate import winning_temperature
+    from torchrl_novelty.app.evaluate import winning_temperature
 
     cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", "exploration.decay=0.001", *TINY)
     train(cfg, tmp_path)
@@ -40,7 +40,7 @@ def test_evaluate_samples_at_the_winning_temperature_reproducibly(tmp_path):
 
 
 def test_cached_evaluation_plays_once_and_keeps_the_result_without_returns(tmp_path, monkeypatch):
-    import torchrl_novelty.evaluate as evaluate_module
+    import torchrl_novelty.app.evaluate as evaluate_module
 
     train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=20", *TINY), tmp_path)
     played = []
@@ -105,7 +105,7 @@ def test_evaluate_command_prints_mean_and_std(tmp_path, capsys):
 def test_evaluate_command_explains_a_corrupt_checkpoint(tmp_path):
     bad = tmp_path / "last.pt"
     bad.write_bytes(b"not a checkpoint")
-    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.evaluate", str(bad)],
+    result = subprocess.run([sys.executable, "-m", "torchrl_novelty.app.evaluate", str(bad)],
                             capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert result.returncode == 1
     assert result.stderr.startswith(f"error: {bad} is not a readable checkpoint")

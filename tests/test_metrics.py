@@ -1,4 +1,4 @@
-from torchrl_novelty.metrics import MetricsWriter, read_metrics
+from torchrl_novelty.app.metrics import MetricsWriter, read_metrics
 
 
 def _episode(episode):

@@ -1,6 +1,6 @@
 """benchmarks/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
 
-import torchrl_novelty.train as train_module
+import torchrl_novelty.app.train as train_module
 from conftest import ROOT, load_script
 
 

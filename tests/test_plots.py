@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from conftest import TINY, make_config
-from torchrl_novelty.plots import latent_embedding, main, plot_latent, plot_scores
-from torchrl_novelty.train import train
+from torchrl_novelty.analysis.plots import latent_embedding, main, plot_latent, plot_scores
+from torchrl_novelty.app.train import train
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from conftest import make_config
-from torchrl_novelty.builders import build
+from torchrl_novelty.app.builders import build
 from torchrl_novelty.modules import DuelingQNetwork
 from torchrl_novelty.precision import MIN_ROWS, BF16Linear, bf16_large_linears
 

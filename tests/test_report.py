@@ -1,7 +1,7 @@
 import pytest
 
 from conftest import run_summary, write_run
-from torchrl_novelty.report import main, wilson_interval, write_report
+from torchrl_novelty.analysis.report import main, wilson_interval, write_report
 
 
 def _row(text, prefix="| MountainCar-v0"):
@@ -65,7 +65,7 @@ def test_paths_under_the_working_directory_are_shown_relative_to_it(tmp_path, mo
     write_run(tmp_path / "runs", "d", {"seed": 3}, run_summary(False, 5, 500, stop="interrupted"))
     monkeypatch.chdir(tmp_path)
     text = write_report([tmp_path / "runs"], None, evaluate_episodes=100, curves=tmp_path / "figures")
-    assert "Regenerate: `python -m torchrl_novelty.report runs --evaluate 100 --curves figures`" in text
+    assert "Regenerate: `python -m torchrl_novelty.analysis.report runs --evaluate 100 --curves figures`" in text
     assert "- `runs/d`: interrupted" in text
 
 

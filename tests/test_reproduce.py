@@ -12,7 +12,7 @@ import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from conftest import ROOT, load_script
-from torchrl_novelty.checkpoint import save_checkpoint
+from torchrl_novelty.app.checkpoint import save_checkpoint
 
 
 class FakeProcess:

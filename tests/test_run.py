@@ -7,7 +7,7 @@ import sys
 import time
 
 from conftest import ROOT, TINY, run_app
-from torchrl_novelty.checkpoint import buffer_dirs
+from torchrl_novelty.app.rundir import buffer_dirs
 
 FAST = ["env=cartpole", *TINY]
 

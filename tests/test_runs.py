@@ -1,7 +1,8 @@
 import math
 
 from conftest import run_summary, write_run
-from torchrl_novelty.runs import OVERRIDES_FILE, collect_runs, group_name, group_runs, saved_overrides
+from torchrl_novelty.app.rundir import saved_overrides
+from torchrl_novelty.analysis.runs import collect_runs, group_name, group_runs
 
 SOLVED = run_summary(True, 10, 100, -100.0)
 
@@ -15,6 +16,7 @@ def _groups(root):
 def test_collect_runs_reads_every_run_dir_and_skips_hydras_own(tmp_path):
     write_run(tmp_path, "a", summary=SOLVED, overrides=["seed=0"])
     write_run(tmp_path / "sweep", "b", {"seed": 1})
+    (tmp_path / "a" / ".hydra").mkdir()
     (tmp_path / "a" / ".hydra" / "config.yaml").write_text("seed: 0\n")
     records = collect_runs([tmp_path])
     assert [(record.name.split("/")[-1], record.finished) for record in records] == [("a", True), ("b", False)]
@@ -22,9 +24,10 @@ def test_collect_runs_reads_every_run_dir_and_skips_hydras_own(tmp_path):
     assert records[0].choices == {"seed": "0"} and records[1].summary is None
 
 
-def test_a_runs_own_overrides_file_wins_over_hydras_which_a_later_launch_rewrites(tmp_path):
-    path = write_run(tmp_path, "a", summary=SOLVED, overrides=["+experiment=paper", "seed=7"])  # a refused launch's
-    (path / OVERRIDES_FILE).write_text("- seed=0\n")  # what the run itself was started with
+def test_the_overrides_are_the_runs_own_file_not_hydras_which_a_later_launch_rewrites(tmp_path):
+    path = write_run(tmp_path, "a", summary=SOLVED, overrides=["seed=0"])
+    (path / ".hydra").mkdir()
+    (path / ".hydra" / "overrides.yaml").write_text("- +experiment=paper\n- seed=7\n")  # a refused launch's
     assert saved_overrides(path) == ["seed=0"] and collect_runs([tmp_path])[0].choices == {"seed": "0"}
     assert saved_overrides(tmp_path / "none") == []
 

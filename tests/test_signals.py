@@ -3,7 +3,7 @@ import signal
 
 import pytest
 
-from torchrl_novelty.signals import StopRequest
+from torchrl_novelty.app.signals import StopRequest
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

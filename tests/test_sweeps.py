@@ -12,7 +12,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from conftest import CONF, ROOT, TINY, run_app
-from torchrl_novelty.report import write_report
+from torchrl_novelty.analysis.report import write_report
 
 FAST = ["env=cartpole", *TINY, "budget.max_episodes=1"]
 

@@ -6,12 +6,13 @@ import pytest
 import torch
 
 from conftest import TINY, make_config
-from torchrl_novelty.checkpoint import RunDirInUse, buffer_dirs, load_checkpoint, run_dir_lock
-from torchrl_novelty.config import ConfigError
+from torchrl_novelty.app.rundir import RunDirInUse, buffer_dirs, run_dir_lock
+from torchrl_novelty.app.checkpoint import load_checkpoint
+from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.detectors import AutoEncoder
-from torchrl_novelty.evaluate import evaluate
-from torchrl_novelty.metrics import METRICS, cpu_model, read_metrics
-from torchrl_novelty.train import NonFiniteError, train
+from torchrl_novelty.app.evaluate import evaluate
+from torchrl_novelty.app.metrics import METRICS, cpu_model, read_metrics
+from torchrl_novelty.app.train import NonFiniteError, train
 
 
 def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
@@ -79,7 +80,7 @@ def test_stop_rule_saves_the_winner_at_the_first_episode_above_threshold(tmp_pat
 
 
 def test_a_fresh_run_in_a_used_dir_leaves_nothing_of_the_earlier_run_for_its_own(tmp_path, monkeypatch):
-    import torchrl_novelty.evaluate as evaluate_module
+    import torchrl_novelty.app.evaluate as evaluate_module
 
     def cartpole(threshold, *overrides):
         return make_config("env=gym", "env.id=CartPole-v1", f"env.threshold={threshold}", *TINY, "logger.backend=csv",
@@ -99,7 +100,7 @@ def test_a_fresh_run_in_a_used_dir_leaves_nothing_of_the_earlier_run_for_its_own
 
 
 def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path, monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
     finished_episodes, seen = train_module._finished_episodes, []
@@ -116,7 +117,7 @@ def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path, monkeypatch):
 
 
 def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path, monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     first = train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
 
@@ -133,8 +134,8 @@ def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path, 
 
 
 def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(tmp_path, monkeypatch):
-    import torchrl_novelty.evaluate as evaluate_module
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.evaluate as evaluate_module
+    import torchrl_novelty.app.train as train_module
 
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
     (tmp_path / "winner.pt").write_bytes((tmp_path / "last.pt").read_bytes())  # as if it had solved
@@ -158,7 +159,7 @@ def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(
 
 
 def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path, monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
     assert buffer_dirs(tmp_path)
@@ -186,7 +187,7 @@ def test_a_continuation_that_cannot_load_its_buffer_keeps_the_finished_summary(t
 @pytest.mark.parametrize("timing, stored", [("stored", True), ("update", False)])
 def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_path, monkeypatch, timing, stored):
     seen = {}
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     original = train_module._update
 
@@ -279,7 +280,7 @@ def test_intrinsic_dqn_reaches_states_a_random_policy_does_not(tmp_path):
 
 
 def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_path):
-    from torchrl_novelty.checkpoint import CheckpointError, save_checkpoint
+    from torchrl_novelty.app.checkpoint import CheckpointError, save_checkpoint
 
     train(tiny_cfg("budget.max_episodes=1"), tmp_path)
     last = load_checkpoint(tmp_path / "last.pt")
@@ -293,7 +294,7 @@ def test_resume_from_a_checkpoint_that_does_not_fit_is_explained(tiny_cfg, tmp_p
 def test_resume_with_a_buffer_from_another_save_is_explained(tiny_cfg, tmp_path):
     import shutil
 
-    from torchrl_novelty.checkpoint import CheckpointError
+    from torchrl_novelty.app.checkpoint import CheckpointError
 
     train(tiny_cfg("budget.max_episodes=1"), tmp_path / "one")
     train(tiny_cfg("budget.max_episodes=2"), tmp_path / "two")
@@ -335,7 +336,7 @@ def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):
 
 
 def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     class StopAfterTwoEpisodes(train_module.StopRequest):
         @property
@@ -365,7 +366,7 @@ def test_a_solved_runs_frames_are_those_of_its_winning_episode_not_of_its_last_b
 
 def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished_run(tiny_cfg, tmp_path,
                                                                                      monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     whole = train(tiny_cfg("budget.max_episodes=2"), tmp_path / "whole")
     frames = whole["frames"]  # the second episode's last frame
@@ -387,7 +388,7 @@ def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished
 
 def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run_is_saved(tiny_cfg, tmp_path,
                                                                                           monkeypatch):
-    import torchrl_novelty.train as train_module
+    import torchrl_novelty.app.train as train_module
 
     finished_episodes = train_module._finished_episodes
 
@@ -435,8 +436,8 @@ def test_a_run_its_frame_cap_stopped_mid_episode_is_not_continued(tiny_cfg, tmp_
 
 
 def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(tiny_cfg, tmp_path):
-    from torchrl_novelty.builders import build
-    from torchrl_novelty.train import _finished_episodes
+    from torchrl_novelty.app.builders import build
+    from torchrl_novelty.app.train import _finished_episodes
 
     parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
     episodes = [parts.env.rollout(10, parts.policy, break_when_any_done=False) for _ in range(2)]
@@ -455,8 +456,8 @@ def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(ti
 
 
 def test_episode_lookup_refuses_a_buffer_not_written_once_per_frame(tiny_cfg):
-    from torchrl_novelty.builders import build
-    from torchrl_novelty.train import _finished_episodes
+    from torchrl_novelty.app.builders import build
+    from torchrl_novelty.app.train import _finished_episodes
 
     parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
     episode = parts.env.rollout(10, parts.policy, break_when_any_done=False)
@@ -469,7 +470,7 @@ def test_episode_lookup_refuses_a_buffer_not_written_once_per_frame(tiny_cfg):
 
 
 def test_compile_knob_compiles_the_networks_in_place_and_trains(tiny_cfg, tmp_path):
-    from torchrl_novelty.builders import build
+    from torchrl_novelty.app.builders import build
 
     cfg = tiny_cfg("budget.max_episodes=2", "perf.compile=true")
     parts = build(cfg)

@@ -6,8 +6,8 @@ import pytest
 from omegaconf import OmegaConf
 
 from conftest import ROOT, TINY, load_script, make_config
-from torchrl_novelty.builders import build, components_state
-from torchrl_novelty.checkpoint import save_checkpoint
+from torchrl_novelty.app.builders import build, components_state
+from torchrl_novelty.app.checkpoint import save_checkpoint
 
 CELL = "CartPole-v1 intrinsic update"
 

@@ -5,7 +5,7 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
-import torchrl_novelty.evaluate as evaluate_module
+import torchrl_novelty.app.evaluate as evaluate_module
 from conftest import ROOT, load_script, make_config
 
 

@@ -18,7 +18,7 @@ from torchrl_novelty.detectors import (
     RandomNetworkDistillation,
     SimHashCounts,
 )
-from torchrl_novelty.envs import check_env_id, env_threshold, make_env
+from torchrl_novelty.app.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
 from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
 from torchrl_novelty.precision import bf16_large_linears
@@ -83,7 +83,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
     """Builds env, agent, losses, optimizers and replay buffer for ``cfg``.
 
     Args:
-        cfg: a config that passed :func:`torchrl_novelty.config.validate`.
+        cfg: a config that passed :func:`torchrl_novelty.app.config.validate`.
         first_episode: index of the first episode (a resumed run continues the
             per-episode seeds where it stopped).
     """

@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
-from torchrl_novelty.envs import check_env_id, env_threshold
+from torchrl_novelty.app.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ABSENT", "BUDGET_STOPS", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
+__all__ = ["ABSENT", "BUDGET_STOPS", "CONF_DIR", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
            "IGNORED_BY_REWARD_MODE", "TIMINGS", "ConfigError", "StopReason", "budget_left", "reward_mode_ignores",
            "validate", "with_legacy_defaults"]
 
+#: The app's config groups (``conf/`` of the repository, shipped inside the package).
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 NOVELTY_DETECTORS = ("autoencoder", "rnd", "counts")
 TIMINGS = ("stored", "update")
 PRECISIONS = ("fp32", "bf16", "bf16_large")

@@ -1,4 +1,4 @@
-"""Figures of a run: ``python -m torchrl_novelty.plots RUN_DIR [--out DIR] [--prefix NAME]``.
+"""Figures of a run: ``python -m torchrl_novelty.analysis.plots RUN_DIR [--out DIR] [--prefix NAME]``.
 
 - ``scores.png``: the extrinsic and intrinsic score per episode, each min-max
   normalised to [0, 1] (the paper's Figures 2/4/6/8);
@@ -27,8 +27,8 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from torchrl_novelty.checkpoint import load_checkpoint
-from torchrl_novelty.metrics import read_metrics
+from torchrl_novelty.app.checkpoint import load_checkpoint
+from torchrl_novelty.app.metrics import read_metrics
 
 __all__ = ["NoLatentCode", "plot_scores", "plot_latent", "plot_learning_curves", "latent_embedding", "main"]
 
@@ -96,7 +96,7 @@ def plot_latent(run_dir: str | Path, out: str | Path) -> Path:
     Raises:
         NoLatentCode: the run has no detector (``reward=extrinsic``) or one without a latent code.
     """
-    from torchrl_novelty.builders import make_detector
+    from torchrl_novelty.app.builders import make_detector
 
     winner = load_checkpoint(Path(run_dir) / "winner.pt")
     if winner.get("novelty") is None or "states" not in winner:
@@ -175,7 +175,7 @@ def plot_learning_curves(groups: dict[str, list[Path]], title: str, out: str | P
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.plots", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.analysis.plots", description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None, help="directory for the PNGs (default: the run dir)")
     parser.add_argument("--prefix", default="", help="file name prefix: NAME gives NAME_scores.png, NAME_latent.png")

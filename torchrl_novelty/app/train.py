@@ -26,17 +26,17 @@ from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
-from torchrl_novelty.builders import Components, build, components_state, load_components_state
-from torchrl_novelty.checkpoint import (CheckpointError, Progress, buffer_dir, continuation_problem,
-                                        discard_earlier_outputs, load_checkpoint, resume_override, run_dir_lock,
-                                        save_checkpoint, save_resumable)
-from torchrl_novelty.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
-from torchrl_novelty.envs import env_threshold
-from torchrl_novelty.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
-from torchrl_novelty.metrics import MetricsWriter, cpu_model
+from torchrl_novelty.app.builders import Components, build, components_state, load_components_state
+from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
+from torchrl_novelty.app.rundir import (buffer_dir, continuation_problem, discard_earlier_outputs, run_dir_lock, save_resumable)
+from torchrl_novelty.app.overrides import resume_override
+from torchrl_novelty.app.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
+from torchrl_novelty.app.envs import env_threshold
+from torchrl_novelty.app.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
+from torchrl_novelty.app.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.modules import NonFiniteActionValues
-from torchrl_novelty.runs import save_overrides
-from torchrl_novelty.signals import StopRequest
+from torchrl_novelty.app.rundir import save_overrides
+from torchrl_novelty.app.signals import StopRequest
 
 __all__ = ["NonFiniteError", "Progress", "train"]
 
@@ -180,7 +180,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
         NonFiniteError: a reward, a loss or the action values became NaN/inf (after saving ``last.pt``);
             resuming such a run raises it again and trains nothing.
         CheckpointError: on resume, ``last.pt`` does not fit the config, or its replay buffer is missing or does not fit it;
-            :class:`~torchrl_novelty.checkpoint.RunDirInUse`: another process is training in ``run_dir``.
+            :class:`~torchrl_novelty.app.checkpoint.RunDirInUse`: another process is training in ``run_dir``.
     """
     checkpoint = None
     resume = cfg.get("resume")

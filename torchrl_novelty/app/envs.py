@@ -97,7 +97,7 @@ def make_env(
         a :class:`~torchrl.envs.TransformedEnv` with categorical actions.
 
     Examples:
-        >>> from torchrl_novelty.envs import make_env
+        >>> from torchrl_novelty.app.envs import make_env
         >>> env = make_env("CartPole-v1", seed=0)
         >>> td = env.rollout(3)
         >>> td["next", "episode_reward"][-1].item()

@@ -21,16 +21,12 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.config import ABSENT, OUTCOME_STOPS, with_legacy_defaults
+from torchrl_novelty.app.config import ABSENT, CONF_DIR, OUTCOME_STOPS, with_legacy_defaults
+from torchrl_novelty.app.rundir import saved_overrides
 
-__all__ = ["GroupKey", "OVERRIDES_FILE", "RunRecord", "collect_runs", "default_choices", "group_name", "group_runs",
-           "save_overrides", "saved_overrides"]
+__all__ = ["GroupKey", "RunRecord", "collect_runs", "default_choices", "group_name", "group_runs"]
 
 log = logging.getLogger(__name__)
-
-#: The file in a run dir that holds the command-line overrides it was started with.
-OVERRIDES_FILE = "overrides.yaml"
-
 
 @dataclass
 class RunRecord:
@@ -45,7 +41,7 @@ class RunRecord:
     """
 
     path: Path
-    #: the run's ``config.yaml``, with :data:`~torchrl_novelty.config.LEGACY_DEFAULTS` filled in
+    #: the run's ``config.yaml``, with :data:`~torchrl_novelty.app.config.LEGACY_DEFAULTS` filled in
     config: DictConfig = field(repr=False)
     #: the command-line overrides (``.hydra/overrides.yaml``) as ``{key: value}``, without ``+``/``~``
     choices: dict[str, str] = field(default_factory=dict)
@@ -130,29 +126,12 @@ _NOT_GROUPING = ("env", "env.id", "reward", "timing", "seed", "resume", "threads
 _NOT_GROUPING_PREFIXES = ("hydra", "logger", "budget")
 
 
-def save_overrides(run_dir: str | Path, overrides: Sequence[str]) -> None:
-    """Writes the command-line overrides a run is started with to its :data:`OVERRIDES_FILE`."""
-    (Path(run_dir) / OVERRIDES_FILE).write_text(OmegaConf.to_yaml(list(overrides)))
-
-
-def saved_overrides(run_dir: str | Path) -> list[str]:
-    """The command-line overrides a run was started with: its :data:`OVERRIDES_FILE`, which ``train`` writes
-    holding the run dir, else (a run from before that file) Hydra's ``.hydra/overrides.yaml``, which a later
-    launch in the same dir rewrites; ``[]`` when it has neither."""
-    for path in (Path(run_dir) / OVERRIDES_FILE, Path(run_dir) / ".hydra" / "overrides.yaml"):
-        if path.is_file():
-            return list(OmegaConf.load(path))
-    return []
-
-
 def _choices(run_dir: Path) -> dict[str, str]:
     """The run's command-line overrides as ``{key: value}``, without Hydra's ``+``/``~`` prefixes."""
     items = [item for item in saved_overrides(run_dir) if "=" in item]
     return {key.lstrip("+~"): value for key, value in (item.split("=", 1) for item in items)}
 
 
-#: The app's config dir, for the defaults of keys that older runs' configs lack.
-_CONF = Path(__file__).resolve().parents[1] / "conf"
 #: The config groups of the defaults list of conf/config.yaml, and where a resolved config names each one's choice.
 _GROUP_KEYS = {"env": "env.name", "reward": "reward.mode", "novelty": "novelty.name", "timing": "timing.name"}
 _ADDED_GROUPS = ("experiment",)  # chosen with +group=option
@@ -161,14 +140,14 @@ _ADDED_GROUPS = ("experiment",)  # chosen with +group=option
 @functools.lru_cache(maxsize=None)
 def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
     """Today's config for these group choices, or ``None`` where the app's ``conf/`` is not at hand."""
-    if not (_CONF / "config.yaml").is_file():
+    if not (CONF_DIR / "config.yaml").is_file():
         return None
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     try:
-        with initialize_config_dir(config_dir=str(_CONF), version_base=None):
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
             return compose(config_name="config", overrides=list(group_choices))
     except (HydraException, OmegaConfBaseException):  # a choice that no longer exists: no default
         return None
@@ -183,7 +162,7 @@ def default_choices() -> dict[str, str]:
     """
     defaults = _default_config(())
     if defaults is None:
-        raise FileNotFoundError(f"no app config at {_CONF / 'config.yaml'}")
+        raise FileNotFoundError(f"no app config at {CONF_DIR / 'config.yaml'}")
     return {group: str(OmegaConf.select(defaults, key)) for group, key in _GROUP_KEYS.items()}
 
 
@@ -221,7 +200,7 @@ def _value(record: RunRecord, key: str) -> str:
 
     A key the resolved config lacks is either a group merged into the root (its
     choice, e.g. ``+experiment=paper``, reads from the run's overrides) or a key
-    added after the run. Those of :data:`~torchrl_novelty.config.LEGACY_DEFAULTS`
+    added after the run. Those of :data:`~torchrl_novelty.app.config.LEGACY_DEFAULTS`
     were filled in when the run was read; any other reads as today's default, so
     that adding a config key does not split old runs from new ones.
     """

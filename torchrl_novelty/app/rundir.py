@@ -1,17 +1,22 @@
-"""Checkpoint files: written atomically, read back with ``torch.load(weights_only=True)``."""
+"""The run dir: the one module that knows what a run writes where, and how it is kept consistent.
+
+A run dir holds ``config.yaml`` (the resolved config), ``overrides.yaml`` (the command-line
+overrides it was started with), ``metrics.csv`` and ``timing.csv`` (a row per episode),
+``logs/`` (the configured logger's files), ``winner.pt`` (the first winning policy),
+``last.pt`` with the ``buffer-*/`` directory it names (resumable), the cached evaluations
+``eval.json`` / ``eval_winning.json`` (named by their checkpoint's SHA-256) and, once the run
+ends, a one-line ``summary.json``. ``.lock`` holds the dir for the process training there.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import os
-import re
-import shlex
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,34 +25,26 @@ try:
 except ImportError:  # Windows: runs are not locked
     fcntl = None
 
-import torch
+from omegaconf import OmegaConf
 from torchrl.data import ReplayBuffer
 
-from torchrl_novelty.runs import OVERRIDES_FILE
+from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
 
-__all__ = ["CheckpointError", "FORMAT", "Progress", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
-           "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "hydra_override",
-           "load_checkpoint", "resume_override", "run_dir_lock", "save_checkpoint", "save_resumable"]
+__all__ = ["CONFIG_FILE", "EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
+           "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
+           "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_summary",
+           "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "write_summary"]
 
-#: Tag stored in every checkpoint this package writes.
-FORMAT = "torchrl_novelty.checkpoint/1"
-
-
-@dataclass
-class Progress:
-    """Counters of a run, saved in every checkpoint (``dataclasses.asdict``)."""
-
-    episode: int = 0
-    frames: int = 0
-    updates: int = 0
-    wall_time: float = 0.0
-    stop_reason: str | None = None
-    #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
-    episode_end_frame: int = 0
-
-
-class CheckpointError(ValueError):
-    """A file is not a readable torchrl_novelty checkpoint."""
+CONFIG_FILE = "config.yaml"
+#: The command-line overrides the run was started with (the report groups runs by them).
+OVERRIDES_FILE = "overrides.yaml"
+METRICS_FILE = "metrics.csv"
+TIMING_FILE = "timing.csv"
+SUMMARY_FILE = "summary.json"
+LAST_FILE = "last.pt"
+WINNER_FILE = "winner.pt"
+EVAL_FILE = "eval.json"
+EVAL_WINNING_FILE = "eval_winning.json"
 
 
 class RunDirInUse(CheckpointError):
@@ -74,7 +71,7 @@ def run_dir_lock(run_dir: str | os.PathLike) -> Iterator[None]:
         ...         pass
         Traceback (most recent call last):
         ...
-        torchrl_novelty.checkpoint.RunDirInUse: ... is in use by another run (pid ...); ...
+        torchrl_novelty.app.rundir.RunDirInUse: ... is in use by another run (pid ...); ...
     """
     path = Path(run_dir) / ".lock"
     with open(path, "a+") as handle:
@@ -93,20 +90,6 @@ def run_dir_lock(run_dir: str | os.PathLike) -> Iterator[None]:
         yield
 
 
-def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
-    """Writes ``payload`` (tensors, state dicts, numbers, strings) to ``path``.
-
-    The file is written next to its destination and renamed, so an interrupted
-    save never leaves a truncated checkpoint behind.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": FORMAT, **payload}, tmp)
-    os.replace(tmp, path)
-    return path
-
-
 def checkpoint_sha256(path: str | os.PathLike) -> str:
     """The SHA-256 of a checkpoint file, hex: what a result cached beside it names it by."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
@@ -118,8 +101,7 @@ def cached_beside(
 ) -> dict[str, Any] | None:
     """A measurement of ``checkpoint`` kept in the JSON file ``cache``, which names it by its SHA-256.
 
-    The cache is reused when it names this very file under ``digest_key`` (a cache without
-    the key, written before caches named their checkpoint, is taken as it is) and
+    The cache is reused when it names this very file under ``digest_key`` and
     ``reusable(cache)``; else ``measure()`` is taken, saved with the digest and returned.
     Without the checkpoint (an unsolved run, a clone without checkpoints) there is nothing
     to check the cache against or to measure: it is returned as it is.
@@ -147,7 +129,7 @@ def cached_beside(
     if not checkpoint.is_file():
         return cached
     digest = checkpoint_sha256(checkpoint)
-    if cached is not None and cached.get(digest_key, digest) == digest and reusable(cached):
+    if cached is not None and cached.get(digest_key) == digest and reusable(cached):
         return cached
     if measure is None:
         return None
@@ -156,27 +138,7 @@ def cached_beside(
     return result
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """Reads a checkpoint written by :func:`save_checkpoint`.
-
-    Raises:
-        FileNotFoundError: if ``path`` does not exist.
-        CheckpointError: if the file is corrupt, not a checkpoint, or another program's.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch.load fails in many ways on a corrupt or foreign file
-        first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CheckpointError(f"{path} is not a readable checkpoint ({type(err).__name__}: {first_line})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a torchrl_novelty checkpoint (expected format {FORMAT!r})")
-    return payload
-
-
-def find_checkpoint(path: str | os.PathLike, names: tuple[str, ...] = ("winner.pt", "last.pt")) -> Path:
+def find_checkpoint(path: str | os.PathLike, names: tuple[str, ...] = (WINNER_FILE, LAST_FILE)) -> Path:
     """``path`` itself if it is a file, else the first of ``names`` inside the run dir ``path``."""
     path = Path(path)
     if path.is_file():
@@ -222,7 +184,7 @@ def save_resumable(run_dir: str | os.PathLike, payload: dict[str, Any], buffer: 
         directory = Path(tempfile.mkdtemp(prefix="buffer-", dir=run_dir))
         buffer.dumps(str(directory))
         name = directory.name
-    last = save_checkpoint(run_dir / "last.pt", {**payload, "buffer": name})
+    last = save_checkpoint(run_dir / LAST_FILE, {**payload, "buffer": name})
     for stale in buffer_dirs(run_dir):
         if stale.name != name:
             shutil.rmtree(stale, ignore_errors=True)
@@ -232,10 +194,9 @@ def save_resumable(run_dir: str | os.PathLike, payload: dict[str, Any], buffer: 
 def buffer_dir(run_dir: str | os.PathLike, checkpoint: dict[str, Any]) -> Path | None:
     """The replay buffer directory that ``checkpoint`` (read from ``run_dir/last.pt``) resumes with.
 
-    ``None`` when it kept none, or when that directory is gone. Checkpoints written before
-    buffer directories were named resume with ``buffer/``.
+    ``None`` when it kept none, or when that directory is gone.
     """
-    name = checkpoint.get("buffer", "buffer")
+    name = checkpoint["buffer"]
     if name is None or not (Path(run_dir) / name).is_dir():
         return None
     return Path(run_dir) / name
@@ -259,8 +220,8 @@ def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> Non
         continuing: whether the starting run resumes the one whose ``last.pt`` is there.
     """
     run_dir = Path(run_dir)
-    names = ("summary.json",) if continuing else ("summary.json", "winner.pt", "last.pt", "eval.json",
-                                                  "eval_winning.json", OVERRIDES_FILE)
+    names = (SUMMARY_FILE,) if continuing else (SUMMARY_FILE, WINNER_FILE, LAST_FILE, EVAL_FILE, EVAL_WINNING_FILE,
+                                                 OVERRIDES_FILE)
     for name in names:
         (run_dir / name).unlink(missing_ok=True)
     if not continuing:
@@ -290,44 +251,27 @@ def continuation_problem(run_dir: str | os.PathLike, checkpoint: dict[str, Any])
         return (f"stopped at frame {frames}, {frames - episode_end} frames into episode "
                 f"{progress.episode + 1}; only a run stopped at an episode's end continues under a larger budget")
     if buffer_dir(run_dir, checkpoint) is None:
-        return "kept no replay buffer (written by an older version?); it cannot continue under a larger budget"
+        return "kept no replay buffer; it cannot continue under a larger budget"
     return None
 
 
-def hydra_override(key: str, value: str | Path) -> str:
-    """``key=value`` for Hydra's override parser, with ``value`` read back as this very string.
-
-    A value Hydra reads back unchanged stays bare; any other (a sweep's job dir holds ``=`` and
-    ``,``; ``10`` or ``null`` would come back as a number or ``None``) is double-quoted, escaped as
-    Hydra's grammar wants: a ``"`` and the backslashes before it or at the end of the value, and
-    ``${`` (which Hydra would interpolate).
-
-    Example:
-        >>> print(hydra_override("resume", "runs/seed0"), hydra_override("resume", "sweep/0_env=cartpole,seed=0"))
-        resume=runs/seed0 resume="sweep/0_env=cartpole,seed=0"
-    """
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-    from hydra.errors import HydraException
-
-    text = str(value)
-    bare = f"{key}={text}"
-    try:
-        if re.fullmatch(r"[A-Za-z0-9_/.-]+", text) and OverridesParser.create().parse_override(bare).value() == text:
-            return bare
-    except HydraException:
-        pass
-    # the backslashes before a '"', a '${' or the end are doubled, and the '"' or '${' escaped
-    escaped = re.sub(r'(\\*)("|\$\{|\Z)', lambda m: m.group(1) * 2 + ("\\" + m.group(2) if m.group(2) else ""), text)
-    return f'{key}="{escaped}"'
+def save_overrides(run_dir: str | Path, overrides: Sequence[str]) -> None:
+    """Writes the command-line overrides a run is started with to its :data:`OVERRIDES_FILE`."""
+    (Path(run_dir) / OVERRIDES_FILE).write_text(OmegaConf.to_yaml(list(overrides)))
 
 
-def resume_override(run_dir: str | Path) -> str:
-    """``resume=<run_dir>`` as one shell argument that Hydra reads back as ``run_dir``.
+def saved_overrides(run_dir: str | Path) -> list[str]:
+    """The command-line overrides a run was started with (its :data:`OVERRIDES_FILE`); ``[]`` without one."""
+    path = Path(run_dir) / OVERRIDES_FILE
+    return list(OmegaConf.load(path)) if path.is_file() else []
 
-    The Hydra quoting is :func:`hydra_override`'s; the shell quotes (single ones) keep ``$`` and spaces.
 
-    Example:
-        >>> print(resume_override("runs/seed0"), resume_override("sweep/0_env=cartpole,seed=0"))
-        resume=runs/seed0 'resume="sweep/0_env=cartpole,seed=0"'
-    """
-    return shlex.quote(hydra_override("resume", run_dir))
+def read_summary(run_dir: str | Path) -> dict[str, Any] | None:
+    """The run's ``summary.json``; ``None`` while it runs (or after it died)."""
+    path = Path(run_dir) / SUMMARY_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def write_summary(run_dir: str | Path, summary: dict[str, Any]) -> None:
+    """Writes ``summary.json``, one line."""
+    (Path(run_dir) / SUMMARY_FILE).write_text(json.dumps(summary) + "\n")

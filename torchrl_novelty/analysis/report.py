@@ -1,6 +1,6 @@
-"""Aggregates run dirs into the paper's Table 3/4: ``python -m torchrl_novelty.report DIR [DIR ...]``.
+"""Aggregates run dirs into the paper's Table 3/4: ``python -m torchrl_novelty.analysis.report DIR [DIR ...]``.
 
-Runs are read and grouped by :mod:`torchrl_novelty.runs` (env, reward, timing and any
+Runs are read and grouped by :mod:`torchrl_novelty.analysis.runs` (env, reward, timing and any
 other command-line override whose value differs between runs; a run stopped by its frame
 cap counts as not solved, and the budget is a column). A group's row gives the success
 rate with a 95% Wilson interval, episodes and frames to solve (median and IQR), the
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from torchrl_novelty.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
+from torchrl_novelty.analysis.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
 
 __all__ = ["PAPER", "budget_text", "main", "wilson_interval", "write_report"]
 
@@ -103,7 +103,7 @@ def _versus(paper_rate: int, low: float, high: float) -> str:
 
 
 def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRecord], episodes: int) -> str:
-    from torchrl_novelty.evaluate import cached_evaluation  # torch only when there are runs to report
+    from torchrl_novelty.app.evaluate import cached_evaluation  # torch only when there are runs to report
 
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
@@ -154,7 +154,7 @@ def _speed_by_machine(records: list[RunRecord]) -> list[str]:
 def _write_curves(groups: dict[GroupKey, list[RunRecord]], curves: Path,
                   out: Path | None) -> list[str]:
     """Draws one learning-curve figure per env under ``curves``; returns the markdown linking them."""
-    from torchrl_novelty.plots import plot_learning_curves
+    from torchrl_novelty.analysis.plots import plot_learning_curves
 
     curves.mkdir(parents=True, exist_ok=True)
     by_env: dict[str, dict[str, list[Path]]] = defaultdict(dict)
@@ -206,7 +206,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "(below our interval), matched (inside it) or short (above it); not compared where the runs",
         "stopped at another threshold than the paper's.",
         "",
-        f"Regenerate: `python -m torchrl_novelty.report {' '.join(_shown(r) for r in roots)}"
+        f"Regenerate: `python -m torchrl_novelty.analysis.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
         f"{f' --curves {_shown(curves)}' if curves is not None else ''}`",
         "",
@@ -233,7 +233,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.report", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.analysis.report", description=__doc__.splitlines()[0])
     parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or directories holding them (a multirun dir)")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")

@@ -1,4 +1,4 @@
-"""Evaluation of a saved policy: ``python -m torchrl_novelty.evaluate RUN_DIR [--episodes 100]``.
+"""Evaluation of a saved policy: ``python -m torchrl_novelty.app.evaluate RUN_DIR [--episodes 100]``.
 
 Loads ``winner.pt`` (or ``last.pt``) of a run dir, or the checkpoint file given,
 plays ``--episodes`` episodes on fresh seeds with the greedy policy
@@ -22,10 +22,11 @@ from torchrl.data import Categorical
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from torchrl_novelty.builders import make_actor
-from torchrl_novelty.checkpoint import CheckpointError, cached_beside, find_checkpoint, load_checkpoint
+from torchrl_novelty.app.builders import make_actor
+from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
+from torchrl_novelty.app.rundir import cached_beside, find_checkpoint
 from torchrl_novelty.checks import check_positive_int
-from torchrl_novelty.envs import env_threshold, make_env
+from torchrl_novelty.app.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
 
 __all__ = ["cached_evaluation", "evaluate", "load_actor", "main", "winning_temperature"]
@@ -83,7 +84,7 @@ def load_actor(checkpoint: dict[str, Any], env: EnvBase) -> DuelingQValueActor:
     """The greedy actor saved in a checkpoint, for ``env``'s specs.
 
     Args:
-        checkpoint: what :func:`~torchrl_novelty.checkpoint.load_checkpoint` read: a
+        checkpoint: what :func:`~torchrl_novelty.app.checkpoint.load_checkpoint` read: a
             ``winner.pt`` (its policy) or a ``last.pt`` (the online Q-network of its loss).
         env: an env of the checkpoint's task.
 
@@ -122,7 +123,7 @@ def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str
 
     Examples:
         >>> import tempfile
-        >>> from torchrl_novelty.evaluate import cached_evaluation
+        >>> from torchrl_novelty.app.evaluate import cached_evaluation
         >>> cached_evaluation(tempfile.mkdtemp()) is None  # no winner, no cache
         True
     """
@@ -181,7 +182,7 @@ def _temperature(text: str) -> float | str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.evaluate", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.app.evaluate", description=__doc__.splitlines()[0])
     parser.add_argument("path", help="a run dir or a checkpoint file (winner.pt / last.pt)")
     parser.add_argument("--episodes", type=int, default=100, help="evaluation episodes (default 100)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the evaluation episodes")
