@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import os
@@ -32,7 +33,7 @@ TINY = [
 
 
 def load_script(path: Path):
-    """Imports a script that is not in a package (``benchmarks/``, ``examples/``) as a module."""
+    """Imports a script that is not in a package (``examples/``) as a module."""
     spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -53,14 +54,22 @@ def run_app(*args: str, cwd: Path, timeout: float = 120) -> subprocess.Completed
     )
 
 
+@functools.lru_cache(maxsize=1)
+def _default_run_config() -> DictConfig:
+    """The resolved config of ``python run.py`` (an intrinsic MountainCar run, seed 0), its threshold
+    gymnasium's (``null``), so that a test giving another ``env.id`` gets that env's."""
+    cfg = OmegaConf.create(OmegaConf.to_yaml(make_config(), resolve=True))
+    cfg.env.threshold = None
+    return cfg
+
+
 def write_run(root: Path, name: str, config: dict | None = None, summary: dict | None = None,
               overrides: list[str] | None = None) -> Path:
     """A run dir as a run leaves it: ``config.yaml`` (``config`` merged over an intrinsic MountainCar
     run, seed 0), and where given ``summary.json`` and ``overrides.yaml``."""
     path = root / name
     path.mkdir(parents=True)
-    base = {"seed": 0, "env": {"id": "MountainCar-v0"}, "reward": {"mode": "intrinsic"}, "timing": {"name": "update"}}
-    OmegaConf.save(OmegaConf.merge(base, config or {}), path / "config.yaml")
+    OmegaConf.save(OmegaConf.merge(_default_run_config(), config or {}), path / "config.yaml")
     if summary is not None:
         (path / "summary.json").write_text(json.dumps(summary))
     if overrides is not None:
@@ -71,7 +80,7 @@ def write_run(root: Path, name: str, config: dict | None = None, summary: dict |
 def run_summary(solved: bool, episodes: int, frames: int, score: float | None = None, stop: str | None = None) -> dict:
     """A ``summary.json`` of a finished run (``stop`` overrides its stop reason)."""
     return {"solved": solved, "stop_reason": stop or ("solved" if solved else "max_episodes"),
-            "episodes": episodes, "frames": frames, "winning_score": score, "wall_time": 10.0}
+            "episodes": episodes, "frames": frames, "winning_score": score, "wall_time": 10.0, "format": 2}
 
 
 class ChainEnv(gym.Env):

@@ -10,7 +10,7 @@ from torch import nn
 
 from conftest import TINY, make_config
 from torchrl_novelty.app.builders import build
-from torchrl_novelty.app.config import ConfigError, reward_mode_ignores, validate, with_legacy_defaults
+from torchrl_novelty.app.config import ConfigError, reward_mode_ignores, validate
 from torchrl_novelty.objectives import DualRewardDQNLoss
 from torchrl_novelty.app.train import train
 from torchrl_novelty.transforms import NoveltyReward
@@ -208,18 +208,6 @@ def test_rnd_reward_statistics_forget_by_default_and_the_autoencoders_do_not():
     assert build(make_config("env=acrobot", "novelty=rnd", *TINY)).novelty.stats_window == 25600
     assert build(make_config("env=acrobot", *TINY)).novelty.stats_window is None
     assert build(make_config("env=acrobot", "novelty.stats_window=512", *TINY)).novelty.stats_window == 512
-
-
-def test_a_config_saved_before_keys_existed_reads_as_what_that_version_ran():
-    saved = OmegaConf.to_container(make_config("env=acrobot", "novelty=rnd", *TINY))
-    del saved["perf"]["precision"], saved["perf"]["compile"], saved["novelty"]["stats_window"]
-    with pytest.raises(ConfigError, match="perf.precision"):
-        validate(OmegaConf.create(saved))
-    cfg = with_legacy_defaults(OmegaConf.create(saved))  # as resume reads it from last.pt
-    validate(cfg)
-    assert cfg.perf.precision == "fp32" and cfg.perf.compile is False
-    assert cfg.novelty.stats_window is None  # all-time stats, as rnd ran then; today's rnd default is 25600
-    assert build(cfg).novelty.stats_window is None
 
 
 def test_update_window_experiment_rescores_sampled_batches_with_forgetting_statistics(tmp_path):

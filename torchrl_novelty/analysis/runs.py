@@ -9,8 +9,6 @@ scripts that read many runs (``failure_modes.py``, ``value_bounds.py``, ...) sta
 
 from __future__ import annotations
 
-import functools
-import json
 import logging
 import math
 from collections import defaultdict
@@ -21,8 +19,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.app.config import ABSENT, CONF_DIR, OUTCOME_STOPS, with_legacy_defaults
-from torchrl_novelty.app.rundir import saved_overrides
+from torchrl_novelty.app.config import ABSENT, OUTCOME_STOPS
+from torchrl_novelty.app.defaults import GROUP_KEYS, compose_defaults, default_choices, group_overrides
+from torchrl_novelty.app.rundir import RUN_DIR_FORMAT, read_summary, saved_overrides
 
 __all__ = ["GroupKey", "RunRecord", "collect_runs", "default_choices", "group_name", "group_runs"]
 
@@ -41,7 +40,7 @@ class RunRecord:
     """
 
     path: Path
-    #: the run's ``config.yaml``, with :data:`~torchrl_novelty.app.config.LEGACY_DEFAULTS` filled in
+    #: the run's ``config.yaml``
     config: DictConfig = field(repr=False)
     #: the command-line overrides (``.hydra/overrides.yaml``) as ``{key: value}``, without ``+``/``~``
     choices: dict[str, str] = field(default_factory=dict)
@@ -82,7 +81,7 @@ class RunRecord:
         the defaults its other keys are compared with depend on them; a config without a group's
         key (an older run's) keeps the override's choice.
         """
-        resolved = {group: OmegaConf.select(self.config, key) for group, key in _GROUP_KEYS.items()}
+        resolved = {group: OmegaConf.select(self.config, key) for group, key in GROUP_KEYS.items()}
         return {**self.choices, **{group: str(value) for group, value in resolved.items() if value is not None}}
 
     @property
@@ -92,10 +91,8 @@ class RunRecord:
 
     @property
     def budget(self) -> tuple[int, float]:
-        """``(max_episodes, max_frames)``, ``max_frames`` ``inf`` when uncapped; a config without them (a
-        hand-written one) reads today's defaults, as any key a run lacks does."""
-        episodes, frames = (_setting(self, f"budget.{key}") for key in ("max_episodes", "max_frames"))
-        return episodes, frames or math.inf
+        """``(max_episodes, max_frames)``, ``max_frames`` ``inf`` when uncapped."""
+        return self.config.budget.max_episodes, self.config.budget.max_frames or math.inf
 
     @property
     def finished(self) -> bool:
@@ -111,12 +108,12 @@ def collect_runs(roots: list[Path]) -> list[RunRecord]:
         for config_path in sorted(Path(root).rglob("config.yaml")):
             if config_path.parent.name == ".hydra":
                 continue
-            summary_path = config_path.parent / "summary.json"
-            records.append(RunRecord(
-                path=config_path.parent, config=with_legacy_defaults(OmegaConf.load(config_path)),
-                choices=_choices(config_path.parent),
-                summary=json.loads(summary_path.read_text()) if summary_path.is_file() else None,
-            ))
+            summary = read_summary(config_path.parent)
+            if summary is not None and summary.get("format") != RUN_DIR_FORMAT:
+                raise ValueError(f"{config_path.parent} is a run dir of format {summary.get('format', 1)}, this version "
+                                 f"reads format {RUN_DIR_FORMAT}: python -m torchrl_novelty.app.migrate {root}")
+            records.append(RunRecord(path=config_path.parent, config=OmegaConf.load(config_path),
+                                     choices=_choices(config_path.parent), summary=summary))
     return records
 
 
@@ -132,55 +129,6 @@ def _choices(run_dir: Path) -> dict[str, str]:
     return {key.lstrip("+~"): value for key, value in (item.split("=", 1) for item in items)}
 
 
-#: The config groups of the defaults list of conf/config.yaml, and where a resolved config names each one's choice.
-_GROUP_KEYS = {"env": "env.name", "reward": "reward.mode", "novelty": "novelty.name", "timing": "timing.name"}
-_ADDED_GROUPS = ("experiment",)  # chosen with +group=option
-
-
-@functools.lru_cache(maxsize=None)
-def _default_config(group_choices: tuple[str, ...]) -> DictConfig | None:
-    """Today's config for these group choices, or ``None`` where the app's ``conf/`` is not at hand."""
-    if not (CONF_DIR / "config.yaml").is_file():
-        return None
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            return compose(config_name="config", overrides=list(group_choices))
-    except (HydraException, OmegaConfBaseException):  # a choice that no longer exists: no default
-        return None
-
-
-def default_choices() -> dict[str, str]:
-    """The option conf/config.yaml's defaults list picks in each config group, e.g. ``{"timing": "update", ...}``.
-
-    Example:
-        >>> default_choices()["novelty"]
-        'autoencoder'
-    """
-    defaults = _default_config(())
-    if defaults is None:
-        raise FileNotFoundError(f"no app config at {CONF_DIR / 'config.yaml'}")
-    return {group: str(OmegaConf.select(defaults, key)) for group, key in _GROUP_KEYS.items()}
-
-
-def _setting(record: RunRecord, key: str) -> Any:
-    """``key``'s value in the run's config, else in today's config composed with the run's group choices."""
-    value = OmegaConf.select(record.config, key, default=ABSENT)
-    if value is not ABSENT:
-        return value
-    defaults = _default_config(_group_overrides(record.group_choices))
-    return None if defaults is None else OmegaConf.select(defaults, key)
-
-
-def _group_overrides(choices: dict[str, str]) -> tuple[str, ...]:
-    """The Hydra overrides that pick these group choices, e.g. ``("env=acrobot", "+experiment=paper")``."""
-    return tuple(sorted([f"{k}={v}" for k, v in choices.items() if k in _GROUP_KEYS]
-                        + [f"+{k}={v}" for k, v in choices.items() if k in _ADDED_GROUPS]))
-
-
 def _as_text(value: Any) -> str:
     if isinstance(value, DictConfig):
         value = value.get("name", value)
@@ -191,18 +139,16 @@ def _as_text(value: Any) -> str:
 
 def _today(choices: dict[str, str], key: str) -> str:
     """``key``'s value in today's config composed with these group choices."""
-    defaults = _default_config(_group_overrides(choices))
+    defaults = compose_defaults(group_overrides(choices))
     return _as_text(None if defaults is None else OmegaConf.select(defaults, key))
 
 
 def _value(record: RunRecord, key: str) -> str:
     """``key``'s value in the run's resolved config (a config group reads as its ``name``).
 
-    A key the resolved config lacks is either a group merged into the root (its
-    choice, e.g. ``+experiment=paper``, reads from the run's overrides) or a key
-    added after the run. Those of :data:`~torchrl_novelty.app.config.LEGACY_DEFAULTS`
-    were filled in when the run was read; any other reads as today's default, so
-    that adding a config key does not split old runs from new ones.
+    A key the resolved config lacks is a group merged into the root: its choice (e.g.
+    ``+experiment=paper``) reads from the run's overrides, and a run that did not choose
+    it reads as today's default (``None``).
     """
     value = OmegaConf.select(record.config, key, default=ABSENT)
     if value is not ABSENT:

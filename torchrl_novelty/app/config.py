@@ -14,9 +14,9 @@ from omegaconf.errors import MissingMandatoryValue
 from torchrl_novelty.app.envs import check_env_id, env_threshold
 from torchrl_novelty.objectives import LOSS_FUNCTIONS, REWARD_MODES
 
-__all__ = ["ABSENT", "BUDGET_STOPS", "CONF_DIR", "FINISHED_STOPS", "LEGACY_DEFAULTS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
+__all__ = ["ABSENT", "BUDGET_STOPS", "CONF_DIR", "FINISHED_STOPS", "LOGGERS", "NOVELTY_DETECTORS", "OUTCOME_STOPS",
            "IGNORED_BY_REWARD_MODE", "TIMINGS", "ConfigError", "StopReason", "budget_left", "reward_mode_ignores",
-           "validate", "with_legacy_defaults"]
+           "validate"]
 
 #: The app's config groups (``conf/`` of the repository, shipped inside the package).
 CONF_DIR = Path(__file__).resolve().parent / "conf"
@@ -25,9 +25,6 @@ TIMINGS = ("stored", "update")
 PRECISIONS = ("fp32", "bf16", "bf16_large")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
-#: Keys added after runs were saved with this package, each with the value that does what the code
-#: did before the key existed (not today's default: ``rnd`` now forgets by default, old runs did not).
-LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
 #: reward.mode -> the keys (a trailing dot: a whole group) its loss and components never read. A ``novelty=...``
@@ -119,26 +116,6 @@ def _is_device(value: Any, gpus: int) -> bool:
     except (RuntimeError, TypeError):
         return False
     return device.type == "cpu" or (device.type == "cuda" and (device.index or 0) < gpus)
-
-
-def with_legacy_defaults(cfg: DictConfig) -> DictConfig:
-    """A copy of ``cfg`` with each key of :data:`LEGACY_DEFAULTS` it lacks set to its legacy value.
-
-    A config saved by an older version (a resumed ``last.pt``, an old run dir in a
-    report) then reads as what that version ran.
-
-    Examples:
-        >>> from omegaconf import OmegaConf
-        >>> old = OmegaConf.create({"novelty": {"name": "rnd"}, "perf": {"fused_adam": True}})
-        >>> cfg = with_legacy_defaults(old)
-        >>> cfg.novelty.stats_window is None, cfg.perf.precision, "precision" in old.perf
-        (True, 'fp32', False)
-    """
-    cfg = cfg.copy()
-    for key, value in LEGACY_DEFAULTS.items():
-        if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
-            OmegaConf.update(cfg, key, value, force_add=True)
-    return cfg
 
 
 def reward_mode_ignores(key: str, mode: str) -> bool:

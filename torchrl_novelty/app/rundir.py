@@ -31,10 +31,13 @@ from torchrl.data import ReplayBuffer
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
 
 __all__ = ["CONFIG_FILE", "EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
-           "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
+           "RUN_DIR_FORMAT", "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
            "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_summary",
            "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "write_summary"]
 
+#: The version of this layout, in every ``summary.json`` (``"format"``); ``python -m torchrl_novelty.app.migrate``
+#: brings older run dirs to it.
+RUN_DIR_FORMAT = 2
 CONFIG_FILE = "config.yaml"
 #: The command-line overrides the run was started with (the report groups runs by them).
 OVERRIDES_FILE = "overrides.yaml"

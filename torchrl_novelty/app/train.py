@@ -9,7 +9,6 @@ extrinsic return is above the threshold, whose policy is saved as the winner).
 
 from __future__ import annotations
 
-import json
 import logging
 import random
 import time
@@ -28,14 +27,15 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.app.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
-from torchrl_novelty.app.rundir import (buffer_dir, continuation_problem, discard_earlier_outputs, run_dir_lock, save_resumable)
+from torchrl_novelty.app.rundir import (RUN_DIR_FORMAT, buffer_dir, continuation_problem, discard_earlier_outputs, read_summary,
+                                        run_dir_lock, save_overrides, save_resumable, write_summary)
 from torchrl_novelty.app.overrides import resume_override
-from torchrl_novelty.app.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate, with_legacy_defaults
+from torchrl_novelty.app.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate
 from torchrl_novelty.app.envs import env_threshold
 from torchrl_novelty.app.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
 from torchrl_novelty.app.metrics import MetricsWriter, cpu_model
+from torchrl_novelty.app.provenance import provenance
 from torchrl_novelty.modules import NonFiniteActionValues
-from torchrl_novelty.app.rundir import save_overrides
 from torchrl_novelty.app.signals import StopRequest
 
 __all__ = ["NonFiniteError", "Progress", "train"]
@@ -140,7 +140,7 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
     checkpoint = load_checkpoint(run_dir / "last.pt")
     if checkpoint.get("kind") != "training":
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
-    saved = with_legacy_defaults(OmegaConf.create(checkpoint["config"]))
+    saved = OmegaConf.create(checkpoint["config"])
     saved.resume = None
     for key, value in budget.items():
         if key not in saved.budget:
@@ -210,8 +210,9 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
     if progress.stop_reason in FINISHED_STOPS:
         if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
-            if (run_dir / "summary.json").is_file():
-                return json.loads((run_dir / "summary.json").read_text())
+            summary = read_summary(run_dir)
+            if summary is not None:
+                return summary
             # a continuation that died (SIGKILL, a second Ctrl-C) had removed it; last.pt still holds the outcome
             winner = run_dir / "winner.pt"
             score = load_checkpoint(winner)["score"] if progress.stop_reason == StopReason.SOLVED else None
@@ -378,6 +379,7 @@ def _write_summary(
         "wall_time": progress.wall_time,
         "machine": cpu_model(),
         "env": cfg.env.id, "reward": cfg.reward.mode, "timing": cfg.timing.name, "seed": cfg.seed,
+        "format": RUN_DIR_FORMAT, "provenance": provenance(cfg.threads),
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary) + "\n")
+    write_summary(run_dir, summary)
     return summary

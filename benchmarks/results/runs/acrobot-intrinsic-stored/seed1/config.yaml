@@ -18,8 +18,12 @@ novelty:
   lr: 0.0003
   grad_clip: 1.0
   max_reward: 6.0
+  stats_window: null
+  normalize_obs: false
 timing:
   name: stored
+  score_next_state: true
+  detector_step_first: false
 seed: 1
 device: cpu
 threads: 1
@@ -37,6 +41,8 @@ agent:
   gamma: 0.99
   double_dqn: false
   loss_function: smooth_l1
+  huber_delta: 1.0
+  target_init: copy
 buffer:
   size: 1000000
   batch_size: 256
@@ -49,6 +55,8 @@ exploration:
   decay: 1.0e-05
 perf:
   fused_adam: true
+  precision: fp32
+  compile: false
 logger:
   backend: none
   progress: false

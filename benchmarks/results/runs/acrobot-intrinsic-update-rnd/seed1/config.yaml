@@ -40,6 +40,7 @@ agent:
   double_dqn: false
   loss_function: smooth_l1
   target_init: copy
+  huber_delta: 1.0
 buffer:
   size: 1000000
   batch_size: 256
@@ -53,6 +54,7 @@ exploration:
 perf:
   fused_adam: true
   precision: fp32
+  compile: false
 logger:
   backend: none
   progress: false

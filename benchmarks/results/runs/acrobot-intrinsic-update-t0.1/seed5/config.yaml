@@ -42,6 +42,7 @@ agent:
   double_dqn: false
   loss_function: smooth_l1
   target_init: copy
+  huber_delta: 1.0
 buffer:
   size: 1000000
   batch_size: 256

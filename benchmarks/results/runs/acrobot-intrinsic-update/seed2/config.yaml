@@ -19,6 +19,7 @@ novelty:
   lr: 0.0003
   grad_clip: 1.0
   max_reward: 6.0
+  stats_window: null
 timing:
   name: update
   score_next_state: true
@@ -41,6 +42,7 @@ agent:
   double_dqn: false
   loss_function: smooth_l1
   target_init: copy
+  huber_delta: 1.0
 buffer:
   size: 1000000
   batch_size: 256
@@ -53,6 +55,8 @@ exploration:
   decay: 1.0e-05
 perf:
   fused_adam: true
+  precision: fp32
+  compile: false
 logger:
   backend: none
   progress: false
