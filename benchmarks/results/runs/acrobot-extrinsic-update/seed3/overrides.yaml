@@ -1,0 +1,8 @@
+- env=acrobot
+- reward=extrinsic
+- timing=update
+- novelty=autoencoder
+- seed=3
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- timing.score_next_state=false
+- budget.max_frames=100000

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=0
+- logger.progress=false
+- logger.backend=none
+- env.threshold=-92
+- budget.max_frames=60000

@@ -1,0 +1,6 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- seed=0
+- logger.progress=false
+- logger.backend=none

@@ -1,0 +1,7 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=11
+- logger.progress=false
+- logger.backend=none

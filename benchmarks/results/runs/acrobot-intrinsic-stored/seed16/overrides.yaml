@@ -1,0 +1,7 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=16
+- logger.progress=false
+- logger.backend=none

@@ -1,0 +1,8 @@
+- env=acrobot
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=9
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000

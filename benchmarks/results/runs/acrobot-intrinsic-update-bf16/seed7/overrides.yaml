@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=7
+- logger.progress=false
+- logger.backend=none
+- perf.precision=bf16
+- budget.max_frames=60000

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=3
+- logger.progress=false
+- logger.backend=none
+- perf.precision=bf16_large
+- budget.max_frames=60000

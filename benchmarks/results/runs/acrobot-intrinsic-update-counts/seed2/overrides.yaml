@@ -1,0 +1,8 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=counts
+- seed=2
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=30000

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=6
+- logger.progress=false
+- logger.backend=none
+- novelty.normalize_obs=true
+- budget.max_frames=60000

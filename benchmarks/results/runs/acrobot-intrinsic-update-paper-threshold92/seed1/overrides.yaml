@@ -1,0 +1,10 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- +experiment=paper
+- env.threshold=-92
+- budget.max_frames=60000

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=2
+- logger.progress=false
+- logger.backend=none
+- +experiment=paper
+- budget.max_frames=60000

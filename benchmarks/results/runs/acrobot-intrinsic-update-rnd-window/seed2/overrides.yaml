@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=rnd
+- seed=2
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=30000
+- novelty.stats_window=25600

@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=3
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=60000
+- exploration.init_temperature=0.1

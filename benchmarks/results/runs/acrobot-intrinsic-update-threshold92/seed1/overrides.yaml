@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- env.threshold=-92
+- budget.max_frames=60000

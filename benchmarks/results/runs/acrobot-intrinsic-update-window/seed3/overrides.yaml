@@ -1,0 +1,9 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=3
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=60000
+- novelty.stats_window=25600

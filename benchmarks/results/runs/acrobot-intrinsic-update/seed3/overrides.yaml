@@ -1,0 +1,6 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- seed=3
+- logger.progress=false
+- logger.backend=none

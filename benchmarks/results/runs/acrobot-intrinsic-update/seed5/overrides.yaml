@@ -1,0 +1,6 @@
+- env=acrobot
+- reward=intrinsic
+- timing=update
+- seed=5
+- logger.progress=false
+- logger.backend=none

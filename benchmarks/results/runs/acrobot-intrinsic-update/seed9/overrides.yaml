@@ -1,0 +1,1 @@
+- resume=/work/main/benchmarks/results/runs/acrobot-intrinsic-update/seed9

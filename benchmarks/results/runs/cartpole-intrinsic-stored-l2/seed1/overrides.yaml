@@ -1,0 +1,9 @@
+- env=cartpole
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- agent.loss_function=l2
+- budget.max_frames=100000

@@ -1,0 +1,9 @@
+- env=cartpole
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=2
+- logger.progress=false
+- logger.backend=none
+- novelty.stats_window=2000
+- budget.max_frames=100000

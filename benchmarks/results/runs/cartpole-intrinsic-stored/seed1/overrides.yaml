@@ -1,0 +1,8 @@
+- env=cartpole
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000

@@ -1,0 +1,8 @@
+- env=cartpole
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=6
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000

@@ -1,0 +1,9 @@
+- env=cartpole
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=7
+- logger.progress=false
+- logger.backend=none
+- agent.huber_delta=10
+- budget.max_frames=30000

@@ -1,0 +1,9 @@
+- env=cartpole
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=2
+- logger.progress=false
+- logger.backend=none
+- agent.loss_function=l2
+- budget.max_frames=100000

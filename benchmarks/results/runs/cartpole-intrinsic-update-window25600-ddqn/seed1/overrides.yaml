@@ -1,0 +1,10 @@
+- env=cartpole
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- novelty.stats_window=25600
+- agent.double_dqn=true
+- budget.max_frames=100000

@@ -1,0 +1,10 @@
+- env=cartpole
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=4
+- logger.progress=false
+- logger.backend=none
+- novelty.stats_window=25600
+- agent.huber_delta=10
+- budget.max_frames=30000

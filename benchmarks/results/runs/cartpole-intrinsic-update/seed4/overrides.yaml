@@ -1,0 +1,8 @@
+- env=cartpole
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=4
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000

@@ -1,0 +1,7 @@
+- env=lunarlander
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=5
+- logger.progress=false
+- logger.backend=none

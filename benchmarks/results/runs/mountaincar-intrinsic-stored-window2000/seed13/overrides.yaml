@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=13
+- logger.progress=false
+- logger.backend=none
+- novelty.stats_window=2000
+- budget.max_frames=150000

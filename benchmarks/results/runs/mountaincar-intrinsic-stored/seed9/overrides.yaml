@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=stored
+- novelty=autoencoder
+- seed=9
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=400000

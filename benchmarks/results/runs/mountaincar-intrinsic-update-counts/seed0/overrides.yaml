@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=counts
+- seed=0
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=60000

@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=rnd
+- seed=0
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=60000
+- novelty.stats_window=25600

@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=rnd
+- seed=1
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=60000

@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=3
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=100000
+- exploration.init_temperature=0.1

@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=4
+- logger.progress=false
+- logger.backend=none
+- novelty.stats_window=25600
+- budget.max_frames=150000

@@ -1,0 +1,6 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- seed=1
+- logger.progress=false
+- logger.backend=none

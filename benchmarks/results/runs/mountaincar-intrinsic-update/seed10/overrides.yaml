@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=10
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=150000

@@ -1,0 +1,7 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- novelty=autoencoder
+- seed=39
+- logger.progress=false
+- logger.backend=none

@@ -1,0 +1,6 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- seed=6
+- logger.progress=false
+- logger.backend=none

@@ -1,0 +1,9 @@
+- env=mountaincar
+- reward=sum
+- timing=update
+- novelty=autoencoder
+- seed=0
+- logger.progress=false
+- logger.backend=none
+- reward.beta=10
+- budget.max_frames=150000

@@ -1,0 +1,8 @@
+- env=mountaincar
+- reward=sum
+- timing=update
+- novelty=autoencoder
+- seed=4
+- logger.progress=false
+- logger.backend=none
+- budget.max_frames=150000
