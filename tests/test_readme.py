@@ -44,7 +44,7 @@ def test_readme_cells_match_paper_tables():
         for env, reward, timing, overrides, _, success, paper, score, *_ in _table_rows(tables, "# Reproduction")
         if reward == "intrinsic" and overrides == "–"
     }
-    rows = _table_rows(readme, "### The paper's cells")
+    rows = _table_rows(readme, "## Table 3/4: ours beside the paper")
     assert len(rows) == 7
     for env, timing, success, paper, verdict, score, *_ in rows:
         readme_row = (success, f"{paper} ({verdict})", score)
