@@ -1,4 +1,4 @@
-"""benchmarks/authors_code.py on a tiny notebook shaped like the authors' (no TensorFlow needed)."""
+"""benchmarks/tools/authors_code.py on a tiny notebook shaped like the authors' (no TensorFlow needed)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT, load_script
-
-authors_code = load_script(ROOT / "benchmarks" / "authors_code.py")
-code_cells, main = authors_code.code_cells, authors_code.main
+from benchmarks.tools.authors_code import Recorder, code_cells, main
 
 CELLS = [
     "%env TF_FORCE_GPU_ALLOW_GROWTH=true\nimport wandb\nimport gymnasium\nimport numpy as np",
@@ -90,7 +87,7 @@ def test_runs_the_notebook_on_the_requested_env_and_writes_its_episodes(notebook
     printed = capsys.readouterr().out
     assert "an unrelated line" in printed
     assert "episode 2/3: score " in printed and "reward mean 1.5 std 0.001" in printed
-    assert not isinstance(sys.modules.get("wandb"), authors_code.Recorder)
+    assert not isinstance(sys.modules.get("wandb"), Recorder)
 
 
 def test_same_seed_same_episodes(notebook, tmp_path, monkeypatch):

@@ -1,13 +1,9 @@
-"""benchmarks/failure_modes.py: unsolved runs are told apart by whether their novelty reward went silent."""
+"""benchmarks/studies/failure_modes.py: unsolved runs are told apart by whether their novelty reward went silent."""
 
 import pytest
 
-from conftest import ROOT, load_script, run_summary, write_run
-
-
-@pytest.fixture(scope="module")
-def failure_modes():
-    return load_script(ROOT / "benchmarks" / "failure_modes.py")
+from benchmarks.studies import failure_modes
+from conftest import run_summary, write_run
 
 
 CELL = "MountainCar-v0 intrinsic update"
@@ -24,7 +20,7 @@ def _run(root, seed, intrinsic, solved=False, stop=None, cell="mountaincar-intri
     return path
 
 
-def test_silent_and_rewarded_runs_are_told_apart(failure_modes, tmp_path):
+def test_silent_and_rewarded_runs_are_told_apart(tmp_path):
     _run(tmp_path, 0, [40.0] * 5, solved=True)
     _run(tmp_path, 1, [40.0] * 10 + [0.0] * 6 + [30.0] * 4)  # 6 of the last 10 episodes without reward
     _run(tmp_path, 2, [1.0] * 10)  # never 0, but 0.005 per step
@@ -37,13 +33,13 @@ def test_silent_and_rewarded_runs_are_told_apart(failure_modes, tmp_path):
     assert tail["per_step"] == pytest.approx(0.5) and tail["zero_share"] == 0.0 and tail["best"] == -200.0
 
 
-def test_runs_without_an_intrinsic_score_are_left_out(failure_modes, tmp_path):
+def test_runs_without_an_intrinsic_score_are_left_out(tmp_path):
     path = _run(tmp_path, 0, [0.0] * 3, cell="mountaincar-extrinsic-update")
     (path / "metrics.csv").write_text("episode,length,score,intrinsic_score\n1,200,-200.0,\n")
     assert failure_modes.classify(failure_modes.collect_runs([tmp_path]), last=10, silent=0.01) == {}
 
 
-def test_the_table_counts_each_kind_and_lists_each_unsolved_run(failure_modes, tmp_path):
+def test_the_table_counts_each_kind_and_lists_each_unsolved_run(tmp_path):
     _run(tmp_path, 0, [40.0] * 5, solved=True)
     _run(tmp_path, 1, [0.0] * 5)
     out = tmp_path / "failure_modes.md"
@@ -51,10 +47,10 @@ def test_the_table_counts_each_kind_and_lists_each_unsolved_run(failure_modes, t
     text = out.read_text()
     assert f"| {CELL} | 2 | 1 | 1 | 0 | 0.200 / 0.000 / – |" in text
     assert "| mountaincar-intrinsic-update/seed1 | silent | max_episodes | 1000 | 0.000 | 100% | -200 |" in text
-    assert f"Command: `python benchmarks/failure_modes.py {tmp_path} --last 5 --out {out}` (last 5 episodes" in text
+    assert f"Command: `python -m benchmarks.studies.failure_modes {tmp_path} --last 5 --out {out}` (last 5 episodes" in text
 
 
-def test_cells_are_the_reports_groups_not_the_run_dirs(failure_modes, tmp_path):
+def test_cells_are_the_reports_groups_not_the_run_dirs(tmp_path):
     _run(tmp_path, 0, [40.0] * 5, solved=True, cell="multirun")
     _run(tmp_path, 1, [0.0] * 5, cell="multirun", window=25600)
     _run(tmp_path, 2, [0.0] * 5, cell="elsewhere")
@@ -63,7 +59,7 @@ def test_cells_are_the_reports_groups_not_the_run_dirs(failure_modes, tmp_path):
     assert seeds == {CELL: [0, 2], f"{CELL} novelty.stats_window=25600": [1]}
 
 
-def test_bad_arguments_are_named(failure_modes, tmp_path, capsys):
+def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         failure_modes.main([str(tmp_path), "--last", "0"])
     assert exit_info.value.code == 2 and "--last 0" in capsys.readouterr().err

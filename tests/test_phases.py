@@ -1,15 +1,10 @@
-"""benchmarks/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
+"""benchmarks/tools/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
 
 import torchrl_novelty.app.train as train_module
-from conftest import ROOT, load_script
-
-
-def _phases():
-    return load_script(ROOT / "benchmarks" / "phases.py")
+from benchmarks.tools import phases
 
 
 def test_each_phase_of_both_loops_gets_time_and_the_table_sums_them(tmp_path):
-    phases = _phases()
     out = tmp_path / "phases.md"
     phases.main(["--frames", "300", "--rounds", "1", "--out", str(out)])
     rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in out.read_text().splitlines()
@@ -25,7 +20,6 @@ def test_each_phase_of_both_loops_gets_time_and_the_table_sums_them(tmp_path):
 
 
 def test_the_training_loop_is_restored_after_a_measurement():
-    phases = _phases()
     build, step, collector = train_module.build, train_module._optimizer_step, train_module.Collector
     phases.run_ours("cartpole", 260)
     assert (train_module.build, train_module._optimizer_step, train_module.Collector) == (build, step, collector)

@@ -1,4 +1,4 @@
-"""benchmarks/reproduce.py: which command each run dir gets (no training here)."""
+"""benchmarks/tools/reproduce.py: which command each run dir gets (no training here)."""
 
 import json
 import os
@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
-from conftest import ROOT, load_script
+from benchmarks.tools import reproduce as reproduce_script
 from torchrl_novelty.app.checkpoint import save_checkpoint
 
 
@@ -43,22 +43,22 @@ class FakeProcess:
 
 @pytest.fixture
 def reproduce(tmp_path, monkeypatch):
-    module = load_script(ROOT / "benchmarks" / "reproduce.py")
+    module = reproduce_script
     monkeypatch.setattr(module, "ROOT", tmp_path)
     monkeypatch.setattr(module, "RUNS", tmp_path / "runs")
     monkeypatch.setattr(module, "TABLES", tmp_path / "paper_tables.md")
     monkeypatch.setattr(module, "POLL_S", 0.01)
     monkeypatch.setattr(module, "write_report", lambda *args, **kwargs: None)
-    module.started = []
-    module.blocking = False
-    module.returncode = 0
+    # the fakes' state, on the module for the tests to read and set; gone after each test
+    for name, value in (("started", []), ("blocking", False), ("returncode", 0)):
+        monkeypatch.setattr(module, name, value, raising=False)
 
     def fake_popen(command, **kwargs):
         module.started.append(FakeProcess(command, module.blocking, module.returncode))
         return module.started[-1]
 
     monkeypatch.setattr(module.subprocess, "Popen", fake_popen)
-    module.processes = module.RunProcesses(module.StopRequest())
+    monkeypatch.setattr(module, "processes", module.RunProcesses(module.StopRequest()), raising=False)
     return module
 
 

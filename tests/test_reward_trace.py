@@ -1,15 +1,10 @@
-"""benchmarks/reward_trace.py: from which episode the intrinsic reward stays 0, per run and per group."""
+"""benchmarks/studies/reward_trace.py: from which episode the intrinsic reward stays 0, per run and per group."""
 
 import csv
 
 import pytest
 
-from conftest import ROOT, load_script
-
-
-@pytest.fixture(scope="module")
-def reward_trace():
-    return load_script(ROOT / "benchmarks" / "reward_trace.py")
+from benchmarks.studies import reward_trace
 
 
 def _run(path, intrinsic, extra_column=True):
@@ -24,7 +19,7 @@ def _run(path, intrinsic, extra_column=True):
     return path
 
 
-def test_trace_finds_the_episode_from_which_the_reward_stays_zero(reward_trace, tmp_path):
+def test_trace_finds_the_episode_from_which_the_reward_stays_zero(tmp_path):
     t = reward_trace.trace(_run(tmp_path / "a", [5.0, 2.0, 0.0, 0.3, 0.0, 0.0]) / "metrics.csv")
     assert t["rewarded"] == [1, 2, 4] and t["silent_from"] == 5 and t["episodes"] == 6
     assert t["first_scores"] == [5.0, 2.0]
@@ -33,7 +28,7 @@ def test_trace_finds_the_episode_from_which_the_reward_stays_zero(reward_trace, 
     assert alive["silent_from"] is None
 
 
-def test_report_counts_runs_silent_from_episode_3_per_group(reward_trace, tmp_path):
+def test_report_counts_runs_silent_from_episode_3_per_group(tmp_path):
     _run(tmp_path / "authors" / "seed0", [9.0, 1.0, 0.0, 0.0])
     _run(tmp_path / "authors" / "seed1", [9.0, 1.0, 0.0, 0.5])
     _run(tmp_path / "ours" / "seed0", [9.0, 0.0, 0.0, 0.0])
@@ -44,10 +39,10 @@ def test_report_counts_runs_silent_from_episode_3_per_group(reward_trace, tmp_pa
     assert f"| {tmp_path / 'ours'} | 1 | 1/1 | 0/1 |" in text
     assert f"| {tmp_path / 'authors' / 'seed1'} | 4 | 1, 2, 4 | – (rewarded at the end) | 9.0 / 1.0 |" in text
     assert f"| {tmp_path / 'ours' / 'seed0'} | 4 | 1 | 2 |" in text
-    assert "Command: `python benchmarks/reward_trace.py " in text
+    assert "Command: `python -m benchmarks.studies.reward_trace " in text
 
 
-def test_bad_inputs_name_the_path(reward_trace, tmp_path, capsys):
+def test_bad_inputs_name_the_path(tmp_path, capsys):
     with pytest.raises(SystemExit):
         reward_trace.main([str(tmp_path / "missing")])
     assert "no such dir: " in capsys.readouterr().err

@@ -1,16 +1,12 @@
-"""benchmarks/same_seeds.py: cells compared seed by seed against the defaults."""
+"""benchmarks/studies/same_seeds.py: cells compared seed by seed against the defaults."""
 
 import pytest
 
-from conftest import ROOT, load_script, run_summary, write_run
+from benchmarks.studies import same_seeds
+from conftest import run_summary, write_run
 
 
-@pytest.fixture(scope="module")
-def same_seeds():
-    return load_script(ROOT / "benchmarks" / "same_seeds.py")
-
-
-def test_the_sign_test_is_exact_and_two_sided(same_seeds):
+def test_the_sign_test_is_exact_and_two_sided():
     assert same_seeds.sign_test(0, 0) == 1.0
     assert same_seeds.sign_test(0, 6) == pytest.approx(2 / 64)
     assert same_seeds.sign_test(6, 0) == same_seeds.sign_test(0, 6)
@@ -27,7 +23,7 @@ def _run(root, cell, seed, episodes, window=None, max_frames=None):
     write_run(root, f"{cell}/seed{seed}", config, summary, overrides)
 
 
-def test_cells_are_paired_with_the_defaults_on_the_seeds_both_finished(same_seeds, tmp_path):
+def test_cells_are_paired_with_the_defaults_on_the_seeds_both_finished(tmp_path):
     for seed, episodes in enumerate([100, 200, None, None, 300, 50]):
         _run(tmp_path, "defaults", seed, episodes)
     for seed, episodes in enumerate([50, None, 40, None, 150, "running"]):
@@ -41,7 +37,7 @@ def test_cells_are_paired_with_the_defaults_on_the_seeds_both_finished(same_seed
     assert "| novelty.stats_window=25600 | 2000 ep | 5 | 2 | 1 | 1 | 1 | 1 | 0.50 |" in text
 
 
-def test_each_pair_is_judged_within_the_smaller_budget(same_seeds, tmp_path):
+def test_each_pair_is_judged_within_the_smaller_budget(tmp_path):
     for seed in range(5):  # the defaults solve at 60k frames, past the window runs' 20k cap, which they miss
         _run(tmp_path, "defaults", seed, 300)
         _run(tmp_path, "window", seed, None if seed else 50, window=25600, max_frames=20_000)
@@ -51,7 +47,7 @@ def test_each_pair_is_judged_within_the_smaller_budget(same_seeds, tmp_path):
     assert "| novelty.stats_window=25600 | 2000 ep, 20k frames | 5 | 0 | 0 | 1 | 4 | 1 | – |" in out.read_text()
 
 
-def test_a_cell_sharing_too_few_seeds_is_left_out(same_seeds, tmp_path):
+def test_a_cell_sharing_too_few_seeds_is_left_out(tmp_path):
     for seed in range(3):
         _run(tmp_path, "defaults", seed, 100)
         _run(tmp_path, "window", seed, 50, window=25600)

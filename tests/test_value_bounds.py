@@ -1,20 +1,16 @@
-"""benchmarks/value_bounds.py: Q-values outside what the rewards allow are found and counted per cell."""
+"""benchmarks/studies/value_bounds.py: Q-values outside what the rewards allow are found and counted per cell."""
 
 import json
 
 import pytest
 from omegaconf import OmegaConf
 
-from conftest import ROOT, TINY, load_script, make_config
+from benchmarks.studies import value_bounds
+from conftest import TINY, make_config
 from torchrl_novelty.app.builders import build, components_state
 from torchrl_novelty.app.checkpoint import save_checkpoint
 
 CELL = "CartPole-v1 intrinsic update"
-
-
-@pytest.fixture(scope="module")
-def value_bounds():
-    return load_script(ROOT / "benchmarks" / "value_bounds.py")
 
 
 def _run(root, seed, q_value, solved, reward="intrinsic", checkpoint=True):
@@ -35,7 +31,7 @@ def _run(root, seed, q_value, solved, reward="intrinsic", checkpoint=True):
     return path
 
 
-def test_q_values_outside_zero_to_max_reward_over_one_minus_gamma_are_out_of_range(value_bounds, tmp_path):
+def test_q_values_outside_zero_to_max_reward_over_one_minus_gamma_are_out_of_range(tmp_path):
     _run(tmp_path, 0, -5.0, solved=True)  # inside the margin: 10% of 6 / (1 - 0.99) = 600
     _run(tmp_path, 1, 700.0, solved=False)
     _run(tmp_path, 2, -100.0, solved=False)
@@ -49,20 +45,20 @@ def test_q_values_outside_zero_to_max_reward_over_one_minus_gamma_are_out_of_ran
     assert {record.seed: q for record, q in strict[CELL]}[0]["outside"] == 1.0
 
 
-def test_runs_without_an_intrinsic_only_reward_or_a_checkpoint_are_left_out(value_bounds, tmp_path):
+def test_runs_without_an_intrinsic_only_reward_or_a_checkpoint_are_left_out(tmp_path):
     _run(tmp_path, 0, 50.0, solved=False, reward="extrinsic")
     _run(tmp_path, 1, 50.0, solved=False, checkpoint=False)
     assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1) == {}
 
 
-def test_the_file_lists_each_run(value_bounds, tmp_path):
+def test_the_file_lists_each_run(tmp_path):
     _run(tmp_path, 0, 700.0, solved=True)
     out = tmp_path / "value_bounds.md"
     assert value_bounds.main([str(tmp_path), "--episodes", "2", "--out", str(out)]) == 0
     assert "| cell/seed0 | yes | 10 | 700 | 700 | 100.0% |" in out.read_text()
 
 
-def test_a_run_measured_once_keeps_its_row_without_its_checkpoint(value_bounds, tmp_path):
+def test_a_run_measured_once_keeps_its_row_without_its_checkpoint(tmp_path):
     path = _run(tmp_path, 0, 700.0, solved=True)
     value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
     (path / "last.pt").unlink()  # a clone: the checkpoint is not committed, value_bounds.json is
@@ -71,7 +67,7 @@ def test_a_run_measured_once_keeps_its_row_without_its_checkpoint(value_bounds, 
     assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=3, margin=0.1) == {}  # other settings
 
 
-def test_a_run_trained_further_since_its_cache_is_measured_again(value_bounds, tmp_path):
+def test_a_run_trained_further_since_its_cache_is_measured_again(tmp_path):
     path = _run(tmp_path, 0, 700.0, solved=False)
     value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
     summary = json.loads((path / "summary.json").read_text())
@@ -80,13 +76,13 @@ def test_a_run_trained_further_since_its_cache_is_measured_again(value_bounds, t
     assert value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1) == {}
 
 
-def test_bad_arguments_are_named(value_bounds, tmp_path, capsys):
+def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         value_bounds.main([str(tmp_path), "--margin", "-1"])
     assert exit_info.value.code == 2 and "--margin -1" in capsys.readouterr().err
 
 
-def test_a_new_run_that_ends_at_the_same_frame_is_measured_again(value_bounds, tmp_path):
+def test_a_new_run_that_ends_at_the_same_frame_is_measured_again(tmp_path):
     path = _run(tmp_path, 0, 700.0, solved=False)
     value_bounds.probe(value_bounds.collect_runs([tmp_path]), episodes=2, margin=0.1)
     other = _run(tmp_path / "other", 0, 100.0, solved=False)

@@ -1,4 +1,4 @@
-"""benchmarks/winner_replay.py: the cached replays and the per-cell shares (no training here)."""
+"""benchmarks/studies/winner_replay.py: the cached replays and the per-cell shares (no training here)."""
 
 import json
 
@@ -6,12 +6,13 @@ import pytest
 from omegaconf import OmegaConf
 
 import torchrl_novelty.app.evaluate as evaluate_module
-from conftest import ROOT, load_script, make_config
+from benchmarks.studies import winner_replay as winner_replay_script
+from conftest import make_config
 
 
 @pytest.fixture
 def winner_replay(monkeypatch):
-    module = load_script(ROOT / "benchmarks" / "winner_replay.py")
+    module = winner_replay_script
     calls = []
 
     def fake_evaluate(path, episodes, temperature):
@@ -21,7 +22,7 @@ def winner_replay(monkeypatch):
                 "mean": sum(returns) / 2, "success_rate": sum(r > -100.0 for r in returns) / len(returns)}
 
     monkeypatch.setattr(evaluate_module, "evaluate", fake_evaluate)
-    module.calls = calls
+    monkeypatch.setattr(module, "calls", calls, raising=False)  # for the tests to read; gone after each
     return module
 
 

@@ -1,16 +1,12 @@
-"""benchmarks/winning_scores.py: the crossing of a solved run, and the table by episodes to solve."""
+"""benchmarks/studies/winning_scores.py: the crossing of a solved run, and the table by episodes to solve."""
 
 import pytest
 
-from conftest import ROOT, load_script, run_summary, write_run
+from benchmarks.studies import winning_scores
+from conftest import run_summary, write_run
 
 
-@pytest.fixture(scope="module")
-def winning_scores():
-    return load_script(ROOT / "benchmarks" / "winning_scores.py")
-
-
-def test_crossing_reads_the_winning_episode_and_the_ten_before(winning_scores, tmp_path):
+def test_crossing_reads_the_winning_episode_and_the_ten_before(tmp_path):
     scores = [-500.0] * 5 + [-150.0 - i for i in range(10)] + [-90.0]
     path = tmp_path / "metrics.csv"
     path.write_text("episode,score\n" + "".join(f"{i + 1},{s}\n" for i, s in enumerate(scores)))
@@ -19,7 +15,7 @@ def test_crossing_reads_the_winning_episode_and_the_ten_before(winning_scores, t
     assert row["previous_mean"] == pytest.approx(-154.5) and row["previous_best"] == -150.0
 
 
-def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes(winning_scores):
+def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes():
     rows = [{"episodes": e, "winning": w, "previous_mean": -150.0, "previous_best": -110.0}
             for e, w in [(10, -99.0), (30, -95.0), (35, -93.0), (150, -85.0)]]
     lines = winning_scores.table(rows)
@@ -28,7 +24,7 @@ def test_table_bins_runs_by_episodes_and_correlates_with_log_episodes(winning_sc
     assert lines[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): 0.9")
 
 
-def test_a_constant_winning_score_has_no_correlation(winning_scores):
+def test_a_constant_winning_score_has_no_correlation():
     rows = [{"episodes": e, "winning": 500.0, "previous_mean": 60.0, "previous_best": 100.0} for e in (300, 600, 900)]
     assert winning_scores.table(rows)[-1].startswith("Pearson correlation of the winning score with log(episodes to solve): nan")
 
@@ -41,7 +37,7 @@ def _acrobot_run(root, seed, scores, threshold):
     (path / "metrics.csv").write_text("episode,score\n" + "".join(f"{i + 1},{s}\n" for i, s in enumerate(scores)))
 
 
-def test_runs_stopped_at_another_threshold_are_scored_at_both(winning_scores, tmp_path):
+def test_runs_stopped_at_another_threshold_are_scored_at_both(tmp_path):
     _acrobot_run(tmp_path, 0, [-300.0, -97.0, -120.0, -88.0], threshold=-92)
     _acrobot_run(tmp_path, 1, [-300.0, -200.0, -84.0], threshold=-92)
     _acrobot_run(tmp_path, 2, [-300.0, -95.0, -99.0], threshold=-92)  # crossed -100 only, then hit its cap

@@ -8,8 +8,8 @@ scaling is ``2 * t_one / t_two``: 2.0 means the second core doubles the runs per
 hour. Median of ``--repeats``, alternating one and two. Results go to
 ``benchmarks/results/parallel_scaling.md``.
 
-Example:
-    python benchmarks/parallel_scaling.py --frames 3000 --repeats 3
+Example (from the repo root):
+    python -m benchmarks.tools.parallel_scaling --frames 3000 --repeats 3
 """
 
 from __future__ import annotations
@@ -23,12 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from throughput import git_commit
-
+from benchmarks.common import RESULTS, ROOT, git_commit
 from torchrl_novelty.app.metrics import cpu_model
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "parallel_scaling.md"
+OUT = RESULTS / "parallel_scaling.md"
 
 
 def sweep_seconds(env: str, frames: int, seeds: str, jobs: int) -> float:
@@ -67,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Two training jobs on two cores (joblib launcher) against one",
         "",
-        f"Command: `python benchmarks/parallel_scaling.py --env {args.env} --frames {args.frames} "
+        f"Command: `python -m benchmarks.tools.parallel_scaling --env {args.env} --frames {args.frames} "
         f"--repeats {args.repeats}`; commit {git_commit()}; {cpu_model()}; each job 1 torch thread, "
         f"{args.frames} frames at the paper's settings; wall time of the whole sweep process; median of the repeats.",
         "",

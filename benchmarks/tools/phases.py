@@ -6,21 +6,20 @@ its components are wrapped so that each call ends a phase (the collector's
 iteration, the buffer's ``extend`` and ``sample``, the two losses, the optimizer
 steps, the target update); whatever runs between them is "loop rest" (building
 everything before the first frame is left out, in both loops). The plain
-loop (``benchmarks/plain_dqn.py``) marks the same phases inline. Time is
+loop (``benchmarks/tools/plain_dqn.py``) marks the same phases inline. Time is
 ``time.thread_time()``, so other processes on the machine inflate it less than
 wall time; the two loops alternate for ``--rounds`` rounds and each phase's
 median is reported, per frame (warm-up frames included). Results go to
 ``benchmarks/results/phases.md``.
 
-Example:
-    python benchmarks/phases.py --frames 1500 --rounds 3
+Example (from the repo root):
+    python -m benchmarks.tools.phases --frames 1500 --rounds 3
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,15 +31,11 @@ import torch
 from hydra import compose, initialize_config_dir
 
 import torchrl_novelty.app.train as train_module
+from benchmarks.common import ENVS, RESULTS, ROOT, git_commit
+from benchmarks.tools.plain_dqn import run as run_plain
 from torchrl_novelty.app.builders import Components
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "phases.md"
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from plain_dqn import run as run_plain  # noqa: E402
-
-ENVS = {"CartPole-v1": "cartpole", "Acrobot-v1": "acrobot", "MountainCar-v0": "mountaincar",
-        "LunarLander-v3": "lunarlander"}
+OUT = RESULTS / "phases.md"
 PHASES = ("collect", "store", "sample + reward", "detector loss", "detector backward + step", "DQN loss",
           "DQN backward + step", "target update", "loop rest")
 
@@ -126,11 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                            text=True).stdout.strip()
     lines = ["# Where a frame's time goes: CPU ms per frame, per phase", "",
-             f"Command: `python benchmarks/phases.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-             f"commit {commit}; torch {torch.__version__}, 1 thread; intrinsic reward, `timing=update`, "
+             f"Command: `python -m benchmarks.tools.phases {' '.join(argv if argv is not None else sys.argv[1:])}`; "
+             f"commit {git_commit()}; torch {torch.__version__}, 1 thread; intrinsic reward, `timing=update`, "
              f"{args.frames} frames (256 warm-up frames without updates included); median of {args.rounds} "
              "alternating rounds (`time.thread_time()`).", ""]
     for env_id in args.envs:

@@ -1,14 +1,14 @@
 """When does the intrinsic reward go silent? Our runs and the authors' notebook, side by side.
 
 Reads the ``metrics.csv`` of every run dir under the given paths, ours (``run.py``) or the
-authors' code run by ``benchmarks/authors_code.py`` (same columns: ``intrinsic_score``,
+authors' code run by ``benchmarks/tools/authors_code.py`` (same columns: ``intrinsic_score``,
 ``reward_mean``, ``reward_std``), and writes per run: the episodes that earned any intrinsic
 reward, the episode from which it stays 0 to the end of the run, and the reward statistics
 (the running mean and std of the novelty errors) after episode 2 and after the last.
 Per group of runs (their parent dir): how many were silent from episode 3 on.
 
-Example:
-    python benchmarks/reward_trace.py benchmarks/results/authors_code benchmarks/results/stored_silence \\
+Example (from the repo root):
+    python -m benchmarks.studies.reward_trace benchmarks/results/authors_code benchmarks/results/stored_silence \\
         --out benchmarks/results/reward_trace.md
 """
 
@@ -18,9 +18,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.app.metrics import read_metrics
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def trace(metrics_csv: Path) -> dict:
@@ -82,7 +82,7 @@ def report(dirs: list[Path], command: str) -> str:
 
 def _label(path: Path) -> str:
     try:
-        return str(path.resolve().relative_to(ROOT / "benchmarks" / "results"))
+        return str(path.resolve().relative_to(RESULTS))
     except ValueError:
         return str(path)
 
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> str:
         dirs = run_dirs(args.paths)
         if not dirs:
             parser.error(f"no metrics.csv under {', '.join(map(str, args.paths))}")
-        text = report(dirs, "python benchmarks/reward_trace.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+        text = report(dirs, "python -m benchmarks.studies.reward_trace " + " ".join(argv if argv is not None else sys.argv[1:]))
     except (FileNotFoundError, ValueError) as error:
         parser.error(str(error))
     print(text, end="")

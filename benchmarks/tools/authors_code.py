@@ -21,8 +21,8 @@ run. TensorFlow is not a dependency of this package: install it beside it, e.g. 
 venv, ``pip install tensorflow-cpu==2.21.0 tf-keras==2.21.0 gymnasium scikit-learn``. The
 notebooks use the Keras 2 API, so this sets ``TF_USE_LEGACY_KERAS=1`` (tf-keras).
 
-Example:
-    python benchmarks/authors_code.py /path/to/dueling_dqn_with_ae.ipynb \\
+Example (from the repo root):
+    python -m benchmarks.tools.authors_code /path/to/dueling_dqn_with_ae.ipynb \\
         --env MountainCar-v0 --episodes 30 --seed 0 --out benchmarks/results/authors_code/stored/seed0
 """
 

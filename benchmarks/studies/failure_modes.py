@@ -17,8 +17,8 @@ reward, or their mean reward per step is below ``--silent`` (runs that solve sit
 0.05-0.7 per step at the end). Runs without an intrinsic score (``reward=extrinsic``)
 are left out.
 
-Example:
-    python benchmarks/failure_modes.py benchmarks/results/runs
+Example (from the repo root):
+    python -m benchmarks.studies.failure_modes benchmarks/results/runs
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ import statistics
 import sys
 from pathlib import Path
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.app.metrics import read_metrics
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_name, group_runs
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "failure_modes.md"
+OUT = RESULTS / "failure_modes.md"
 #: What became of a finished run, in the order of the tables' columns.
 KINDS = ("solved", "silent", "rewarded")
 
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     cells = classify(collect_runs(args.dirs), args.last, args.silent)
     command = " ".join(argv if argv is not None else sys.argv[1:])
     lines = ["# How unsolved runs fail", "",
-             f"Command: `python benchmarks/failure_modes.py {command}` (last {args.last} "
+             f"Command: `python -m benchmarks.studies.failure_modes {command}` (last {args.last} "
              f"episodes; silent: half of them without reward, or below {args.silent:g} per step). Finished runs with an intrinsic score only.",
              "", *table(cells), ""]
     args.out.write_text("\n".join(lines))

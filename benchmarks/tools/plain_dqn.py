@@ -8,8 +8,8 @@ grad-norm clip 1.0. Networks are the package's own ``nn.Module``s (plain torch);
 everything else — replay storage, running statistics, target, loop — is written
 out here, with no TensorDict and no TorchRL.
 
-Example:
-    python benchmarks/plain_dqn.py --env CartPole-v1 --frames 2000
+Example (from the repo root):
+    python -m benchmarks.tools.plain_dqn --env CartPole-v1 --frames 2000
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def run(env_id: str, frames: int, intrinsic: bool = True, seed: int = 0, batch_s
         buffer_size: int = 1_000_000, mark: Callable[[str], None] | None = None) -> dict:
     """Trains for ``frames`` env frames; returns ``{"frames", "seconds", "fps", "episodes"}``.
 
-    ``mark(phase)``, when given, is called as each phase of a frame ends (``benchmarks/phases.py``).
+    ``mark(phase)``, when given, is called as each phase of a frame ends (``benchmarks/tools/phases.py``).
     """
     mark = mark or (lambda phase: None)
     torch.manual_seed(seed)

@@ -4,12 +4,12 @@ The paper's network (dueling 512-256) and batch (256) on MountainCar-sized
 observations. Each implementation is timed ``--calls`` times per round with
 ``time.thread_time()``, rounds interleaved, and the median over ``--rounds`` is
 reported, forward only and forward + backward. The plain loss runs the online
-network and a separate target copy, as ``benchmarks/plain_dqn.py`` does. With
+network and a separate target copy, as ``benchmarks/tools/plain_dqn.py`` does. With
 ``--baseline DIR`` the loss of another checkout (its ``torchrl_novelty/objectives.py``)
 is timed in the same process too. Results go to ``benchmarks/results/loss_overhead.md``.
 
-Example:
-    python benchmarks/loss_overhead.py --rounds 9 --baseline ../before
+Example (from the repo root):
+    python -m benchmarks.tools.loss_overhead --rounds 9 --baseline ../before
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import argparse
 import copy
 import importlib.util
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,13 +27,12 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
+from benchmarks.common import RESULTS, git_commit
+from benchmarks.tools.plain_dqn import q_loss  # the plain loop's own loss
 from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
 from torchrl_novelty.objectives import DualRewardDQNLoss
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from plain_dqn import q_loss  # noqa: E402  the plain loop's own loss
-OUT = ROOT / "benchmarks" / "results" / "loss_overhead.md"
+OUT = RESULTS / "loss_overhead.md"
 
 
 def _batch(n_obs: int = 2, n_actions: int = 3, size: int = 256) -> TensorDict:
@@ -98,10 +96,9 @@ def main(argv: list[str] | None = None) -> int:
             times[name, "forward"].append(_ms_per_call(lambda: loss(batch), args.calls))
             times[name, "forward + backward"].append(
                 _ms_per_call(lambda: total(loss(batch)).backward(), args.calls))
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     lines = ["# One DQN loss step: CPU ms per call", "",
-             f"Command: `python benchmarks/loss_overhead.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-             f"commit {commit}; torch {torch.__version__}, 1 thread; batch 256, dueling 512-256, 2 observations, "
+             f"Command: `python -m benchmarks.tools.loss_overhead {' '.join(argv if argv is not None else sys.argv[1:])}`; "
+             f"commit {git_commit()}; torch {torch.__version__}, 1 thread; batch 256, dueling 512-256, 2 observations, "
              f"3 actions; median of {args.rounds} interleaved rounds of {args.calls} calls (`time.thread_time()`).", "",
              "| loss | forward ms | forward + backward ms | forward + backward / plain |", "|---|---|---|---|"]
     plain = statistics.median(times["plain", "forward + backward"])

@@ -13,14 +13,14 @@ passes SIGTERM on to the runs in flight, which save a resumable checkpoint; a ru
 At the end (and with ``--report-only``) the report is rebuilt from every run dir found, with its learning
 curves, as ``python -m torchrl_novelty.analysis.report`` does (the command is in the report).
 
-Examples:
-    python benchmarks/reproduce.py --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
-    python benchmarks/reproduce.py --novelty rnd counts --timing update --seeds 0-4   # detectors compared
-    python benchmarks/reproduce.py --env acrobot --novelty rnd --tag window --seeds 0-2 novelty.stats_window=25600
-    python benchmarks/reproduce.py --env mountaincar --timing stored --seeds 0-19 budget.max_frames=400000
-    python benchmarks/reproduce.py --env mountaincar --timing stored --seeds 0-4 --rerun-capped budget.max_frames=400000
-    python benchmarks/reproduce.py --env lunarlander --timing update --seeds 5-9 --stop-after 150
-    python benchmarks/reproduce.py --report-only
+Examples (from the repo root):
+    python -m benchmarks.tools.reproduce --env mountaincar acrobot --timing update --seeds 0-19 --jobs 2
+    python -m benchmarks.tools.reproduce --novelty rnd counts --timing update --seeds 0-4   # detectors compared
+    python -m benchmarks.tools.reproduce --env acrobot --novelty rnd --tag window --seeds 0-2 novelty.stats_window=25600
+    python -m benchmarks.tools.reproduce --env mountaincar --timing stored --seeds 0-19 budget.max_frames=400000
+    python -m benchmarks.tools.reproduce --env mountaincar --timing stored --seeds 0-4 --rerun-capped budget.max_frames=400000
+    python -m benchmarks.tools.reproduce --env lunarlander --timing update --seeds 5-9 --stop-after 150
+    python -m benchmarks.tools.reproduce --report-only
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from benchmarks.common import RESULTS, ROOT
 from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
 from torchrl_novelty.app.rundir import buffer_dirs, continuation_problem
 from torchrl_novelty.app.overrides import hydra_override
@@ -49,10 +50,9 @@ from torchrl_novelty.analysis.report import write_report
 from torchrl_novelty.analysis.runs import default_choices
 from torchrl_novelty.app.signals import StopRequest
 
-ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "benchmarks" / "results" / "runs"
-TABLES = ROOT / "benchmarks" / "results" / "paper_tables.md"
-FIGURES = ROOT / "benchmarks" / "results" / "figures"
+RUNS = RESULTS / "runs"
+TABLES = RESULTS / "paper_tables.md"
+FIGURES = RESULTS / "figures"
 
 #: Seconds between the main thread's looks at a stop request or the ``--stop-after`` deadline.
 POLL_S = 5.0

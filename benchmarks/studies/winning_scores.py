@@ -13,8 +13,8 @@ notebooks say "For 'Acrobot-v1' the threshold is -92", where the paper's Table 3
 thresholds. A run trains the same whatever its threshold until it stops, so its first
 episode above the lower threshold is the one a run stopped there would have won with.
 
-Example:
-    python benchmarks/winning_scores.py benchmarks/results/runs
+Example (from the repo root):
+    python -m benchmarks.studies.winning_scores benchmarks/results/runs
 """
 
 from __future__ import annotations
@@ -24,12 +24,12 @@ import math
 import statistics
 from pathlib import Path
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.app.metrics import read_metrics
 from torchrl_novelty.analysis.report import PAPER
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "winning_scores.md"
+OUT = RESULTS / "winning_scores.md"
 BINS = ((1, 20), (20, 40), (40, 100), (100, 300), (300, 2001))
 
 
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     own_threshold = [r for r in finished if _own_threshold(r)]
     solved = [r for r in finished if r.summary["solved"] and not _own_threshold(r)]
     lines = ["# Winning score against the episode of the crossing", "",
-             f"Command: `python benchmarks/winning_scores.py {' '.join(map(str, args.dirs))}`. Every solved run "
+             f"Command: `python -m benchmarks.studies.winning_scores {' '.join(map(str, args.dirs))}`. Every solved run "
              "of every config (reward modes, timings, detectors, overrides) at the paper's threshold pooled per "
              "env.", ""]
     for env in sorted({record.env for record in solved}):

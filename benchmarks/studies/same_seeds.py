@@ -14,8 +14,8 @@ overrides) shares at least ``--min-shared`` finished seeds with another cell, th
 A cell run on seeds picked because the defaults failed on them (MountainCar's 38 and 40) is
 favoured by that choice: the per-seed table shows which seeds each cell ran.
 
-Example:
-    python benchmarks/same_seeds.py benchmarks/results/runs
+Example (from the repo root):
+    python -m benchmarks.studies.same_seeds benchmarks/results/runs
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ import math
 import statistics
 from pathlib import Path
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.analysis.report import budget_text
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_runs
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "same_seeds.md"
+OUT = RESULTS / "same_seeds.md"
 
 
 def sign_test(only_first: int, only_second: int) -> float:
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     groups = group_runs(collect_runs(args.dirs))
     lines = ["# Configurations on the same seeds", "",
-             f"Command: `python benchmarks/same_seeds.py {' '.join(map(str, args.dirs))}`. Per env, reward mode "
+             f"Command: `python -m benchmarks.studies.same_seeds {' '.join(map(str, args.dirs))}`. Per env, reward mode "
              f"and timing, the cells sharing at least {args.min_shared} finished seeds with the defaults (the cell "
              "without other overrides).", ""]
     for env, reward, timing in sorted({key[:3] for key in groups}):

@@ -18,8 +18,8 @@ run's summary, unlike ``last.pt``), so a run measured once stays in the table on
 its checkpoint; a cache taken with other ``--episodes`` or ``--margin``, or before the run trained
 further, is measured again where ``last.pt`` is at hand and left out otherwise.
 
-Example:
-    python benchmarks/value_bounds.py benchmarks/results/runs/cartpole-intrinsic-update
+Example (from the repo root):
+    python -m benchmarks.studies.value_bounds benchmarks/results/runs/cartpole-intrinsic-update
 """
 
 from __future__ import annotations
@@ -33,14 +33,14 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.app.rundir import cached_beside
 from torchrl_novelty.app.checkpoint import load_checkpoint
 from torchrl_novelty.app.envs import make_env
 from torchrl_novelty.app.evaluate import load_actor
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs, group_name, group_runs
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "value_bounds.md"
+OUT = RESULTS / "value_bounds.md"
 #: Seed of the probe episodes, apart from training and evaluation seeds.
 PROBE_SEED = 2_000_003
 #: Per-run cache of :func:`q_range`, with the settings it was taken with.
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     cells = probe(collect_runs(args.dirs), args.episodes, args.margin)
     lines = ["# Do the Q-values stay inside what the rewards allow?", "",
-             f"Command: `python benchmarks/value_bounds.py {' '.join(map(str, args.dirs))}` ({args.episodes} "
+             f"Command: `python -m benchmarks.studies.value_bounds {' '.join(map(str, args.dirs))}` ({args.episodes} "
              f"random-action episodes of probe states per env; out of range: more than {100 * args.tolerance:g}% "
              f"of a run's Q-values on them outside [0, B] widened by {100 * args.margin:g}% of B on both sides, "
              "B = max_reward / (1 - gamma_intrinsic)). Finished "

@@ -9,8 +9,8 @@ both), with the cache of :func:`torchrl_novelty.app.evaluate.cached_evaluation`
 (the greedy one is the report's), and writes, per cell, the share of replayed
 episodes above the threshold.
 
-Example:
-    python benchmarks/winner_replay.py benchmarks/results/runs/acrobot-intrinsic-update --episodes 100
+Example (from the repo root):
+    python -m benchmarks.studies.winner_replay benchmarks/results/runs/acrobot-intrinsic-update --episodes 100
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import argparse
 import statistics
 from pathlib import Path
 
+from benchmarks.common import RESULTS
 from torchrl_novelty.app.evaluate import cached_evaluation
 from torchrl_novelty.analysis.runs import collect_runs
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "winner_replay.md"
+OUT = RESULTS / "winner_replay.md"
 
 
 def summarise(results: list[dict]) -> str:
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     lines = [
         "# Winners replayed: greedily, and at the temperature they won at", "",
-        f"Command: `python benchmarks/winner_replay.py {' '.join(str(c) for c in args.cells)} "
+        f"Command: `python -m benchmarks.studies.winner_replay {' '.join(str(c) for c in args.cells)} "
         f"--episodes {args.episodes}`. Each winner plays {args.episodes} episodes on fresh seeds (the run's "
         "seed + 1000003) greedily, and as many with Boltzmann sampling at the temperature of its winning "
         "episode. Share: of all replayed episodes of the cell, those above the threshold; mean: of the "

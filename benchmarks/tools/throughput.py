@@ -8,9 +8,9 @@ median over ``--repeats``, the ratios, the FLOPs of one frame's updates, the
 achieved GFLOP/s against a 256x512x256 matmul measured in the same run, and each
 run's peak RSS (buffer capacity 1e6). Results go to ``benchmarks/results/throughput.md``.
 
-Examples:
-    python benchmarks/throughput.py --frames 1280 --repeats 3 --threads 1
-    git worktree add ../before HEAD~3 && python benchmarks/throughput.py --baseline ../before --no-sb3
+Examples (from the repo root):
+    python -m benchmarks.tools.throughput --frames 1280 --repeats 3 --threads 1
+    git worktree add ../before HEAD~3 && python -m benchmarks.tools.throughput --baseline ../before --no-sb3
 """
 
 from __future__ import annotations
@@ -25,12 +25,10 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks.common import ENVS, RESULTS, ROOT, git_commit
 from torchrl_novelty.app.metrics import cpu_model
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "throughput.md"
-ENVS = {"CartPole-v1": "cartpole", "Acrobot-v1": "acrobot", "MountainCar-v0": "mountaincar",
-        "LunarLander-v3": "lunarlander"}
+OUT = RESULTS / "throughput.md"
 SIZES = {"CartPole-v1": (4, 2), "Acrobot-v1": (6, 3), "MountainCar-v0": (2, 3), "LunarLander-v3": (8, 4)}
 
 CHILD = r"""
@@ -48,8 +46,7 @@ if impl in ("ours", "baseline"):
     summary = train(cfg, tempfile.mkdtemp())
     fps = summary["frames"] / summary["wall_time"]
 elif impl == "plain":
-    sys.path.insert(0, {bench!r})
-    from plain_dqn import run
+    from benchmarks.tools.plain_dqn import run
     fps = run(env_id, frames, intrinsic=intrinsic)["fps"]
 else:
     import time, gymnasium as gym
@@ -69,10 +66,12 @@ def measure(impl: str, env_id: str, frames: int, intrinsic: bool, threads: int, 
     """One fresh-process run of ``impl``; ``baseline`` is the checkout whose package ``impl="baseline"`` runs."""
     tree = baseline if impl == "baseline" else ROOT
     code = CHILD.format(threads=threads, args=(impl, env_id, ENVS[env_id], frames, intrinsic, list(knobs)),
-                        conf=str(tree / "conf"), bench=str(ROOT / "benchmarks"))
+                        conf=str(tree / "conf"))
     environment = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONWARNINGS": "ignore"}
     if impl == "baseline":
         environment["PYTHONPATH"] = str(tree)
+    # ``python -c`` puts its cwd first on sys.path: the repo root's ``benchmarks`` and ``torchrl_novelty``, or
+    # the baseline checkout's ``torchrl_novelty``
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, cwd=tree)
     if result.returncode != 0:
         raise RuntimeError(f"{impl} {env_id} failed:\n{result.stderr[-2000:]}")
@@ -128,7 +127,7 @@ def main() -> None:
     lines = [
         "# Training throughput at the paper's settings",
         "",
-        f"Command: `python benchmarks/throughput.py --frames {args.frames} --repeats {args.repeats} "
+        f"Command: `python -m benchmarks.tools.throughput --frames {args.frames} --repeats {args.repeats} "
         f"--threads {' '.join(map(str, args.threads))} --envs {' '.join(args.envs)}"
         f"{' --no-sb3' if args.no_sb3 else ''}{'' if args.baseline is None else f' --baseline {args.baseline}'}"
         f"{'' if args.out == OUT else f' --out {args.out}'}`",
@@ -192,7 +191,7 @@ def knob_effects(args: argparse.Namespace) -> None:
     out = args.out if args.out != OUT else OUT.with_name("throughput_knobs.md")
     fp32, bf16 = matmul_gflops(1), matmul_gflops(1, "bfloat16")
     lines = ["# Effect of each speed knob on our loop (intrinsic reward, update timing)", "",
-             f"Command: `python benchmarks/throughput.py --knobs --frames {args.frames} --repeats {args.repeats} "
+             f"Command: `python -m benchmarks.tools.throughput --knobs --frames {args.frames} --repeats {args.repeats} "
              f"--envs {' '.join(args.envs)}`; {cpu_model()}; commit {git_commit()}; 1 torch thread; "
              f"median of {args.repeats}, interleaved. A 256x512x256 matmul: {fp32:.0f} GFLOP/s in fp32, "
              f"{bf16:.0f} in bf16 ({bf16 / fp32:.1f}x).",
@@ -209,14 +208,6 @@ def knob_effects(args: argparse.Namespace) -> None:
             lines.append(row)
     out.write_text("\n".join(lines) + "\n")
     print(f"wrote {out}")
-
-
-def git_commit(tree: Path = ROOT) -> str:
-    """The checkout's short commit hash, with ``+changes`` when the tree differs from it."""
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=tree, capture_output=True, text=True, check=False).stdout.strip()
-
-    return (git("rev-parse", "--short", "HEAD") or "unknown") + ("+changes" if git("status", "--porcelain", "-uno") else "")
 
 
 if __name__ == "__main__":
