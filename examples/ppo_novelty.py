@@ -10,12 +10,7 @@ the same way.
 Usage:
     python examples/ppo_novelty.py --frames 200000 --beta 1.0
 
-Measured (2-core AMD EPYC, one torch thread, seed 0, 300k frames, 2048 per batch,
-the machine shared with two training runs):
-    --beta 1.0: best mean episode return -200.0 (never reached the flag), 840 s
-    --beta 0.0: best mean episode return -200.0 (never reached the flag), 755 s
-So with these PPO settings the bonus does not solve MountainCar within 300k frames; the
-example shows the wiring, not a tuned agent. The test runs two batches.
+It shows the wiring only, not a tuned agent (docs/sac.md says what it measured).
 """
 
 from __future__ import annotations
@@ -26,6 +21,7 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
+from torchrl.envs import Compose, GymEnv, RewardSum, StepCounter, TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -39,7 +35,9 @@ def train(frames: int = 200_000, frames_per_batch: int = 2048, beta: float = 1.0
     """Trains PPO with the novelty bonus; returns the best and last mean episode returns."""
     torch.manual_seed(seed)
     novelty = NoveltyReward(AutoEncoder(2))
-    env = make_env("MountainCar-v0", seed=seed, novelty=novelty)
+    env = TransformedEnv(GymEnv("MountainCar-v0", categorical_action_encoding=True),
+                         Compose(StepCounter(), novelty, RewardSum(in_keys=["reward", "intrinsic_reward"])))
+    env.set_seed(seed)
     n_actions = env.action_spec.space.n
 
     actor = ProbabilisticActor(
