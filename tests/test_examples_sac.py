@@ -83,3 +83,21 @@ def test_a_dict_observation_maze_feeds_the_detector_the_agents_own_state():
     assert parts.actor.module[0].in_keys == [sac.POLICY_INPUT]
     batch = sac.mix_rewards(_filled(parts, 50).buffer.sample(), parts.beta)
     assert batch[sac.POLICY_INPUT].shape[-1] == 6
+
+
+def test_the_summary_counts_runs_at_the_threshold_with_a_wilson_interval(tmp_path):
+    summary = load_script(ROOT / "examples" / "sac_summary.py")
+
+    def run(seed, returns):
+        evaluations = [{"frames": 5000 * (i + 1), "mean_return": r} for i, r in enumerate(returns)]
+        return {"settings": {"seed": seed}, "evaluations": evaluations, "final": evaluations[-1]}
+
+    for seed, returns in enumerate([[0, 91, 93], [0, 0, 95], [0, 0, -5]]):
+        (tmp_path / f"mcc_bonus_seed{seed}.json").write_text(json.dumps(run(seed, returns)))
+    (tmp_path / "mcc_nobonus_seed0.json").write_text(json.dumps(run(0, [0, 0, 0])))
+    result = summary.main([str(tmp_path), "--threshold", "90"])
+    assert result["bonus"]["solved"] == 2
+    assert result["bonus"]["frames_to_threshold"] == [10000, 15000, None]
+    assert result["bonus"]["wilson_95"] == [0.208, 0.939]
+    assert result["nobonus"]["solved"] == 0
+    assert (tmp_path / "mcc_summary.json").exists()
