@@ -9,9 +9,9 @@ from conftest import ROOT, load_script
 
 sac = load_script(ROOT / "examples" / "sac_novelty.py")
 
-#: A run of seconds: 300 frames, 100 of them random, tiny networks, 3 greedy episodes of 50 steps.
-TINY = dict(frames=300, init_random_frames=100, frames_per_batch=100, hidden=(16,), batch_size=16,
-            eval_every=200, eval_episodes=3, eval_max_steps=50)
+#: A run of seconds: 200 frames, 100 of them random, 20 updates of tiny networks, 3 greedy episodes of 50 steps.
+TINY = dict(frames=200, init_random_frames=100, frames_per_batch=100, hidden=(16,), batch_size=16,
+            utd_ratio=0.2, eval_every=100, eval_episodes=3, eval_max_steps=50)
 
 
 def _filled(parts, frames=200):
@@ -49,7 +49,7 @@ def test_without_the_bonus_the_loss_reads_the_env_reward_and_no_detector_runs():
 def test_a_seed_reproduces_the_run():
     first, second = sac.train(seed=3, **TINY), sac.train(seed=3, **TINY)
     assert first["evaluations"] == second["evaluations"]
-    assert len(first["evaluations"]) == 2  # at 200 frames and at the end
+    assert [e["frames"] for e in first["evaluations"]] == [100, 200]
 
 
 def test_the_command_line_writes_the_result_file(tmp_path):
