@@ -64,7 +64,7 @@ def check_env_override(cfg: DictConfig, overrides: list[Override]) -> None:
     keys = {override.key_or_group for override in overrides}
     group = HydraConfig.get().runtime.choices.get("env")
     if "env.id" in keys and "env.threshold" not in keys and group != "gym":
-        raise ConfigError(f"env.id={cfg.env.id} with env={group} keeps {group}'s threshold ({cfg.env.threshold}); "
+        raise ConfigError(f"env.id={cfg.env.id} with env={group} keeps {group}'s threshold ({cfg.env.threshold:g}); "
                           f"use env=gym env.id={cfg.env.id} for gymnasium's threshold, or give env.threshold too")
 
 

@@ -1,6 +1,7 @@
 # The paper's agent (Kubovcik et al., Sensors 2023, Table 2). Every knob is a CLI override:
 #   python run.py env=acrobot reward=dual reward.beta=0.5 agent.lr=1e-3
 defaults:
+  - schema/config@_here_   # the keys and their types: torchrl_novelty/app/schema.py
   - env: mountaincar
   - reward: intrinsic
   - novelty: autoencoder

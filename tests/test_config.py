@@ -1,8 +1,9 @@
 import itertools
+import re
 
 import pytest
 import torch
-from hydra.errors import MissingConfigException
+from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -75,36 +76,69 @@ def test_any_override_reaches_the_components():
     assert parts.exploration.decay == 1e-4
 
 
+def _refusal(*overrides: str) -> ConfigError:
+    """The one-line error a run of these overrides stops with: from validate, else from a constructor in build."""
+    cfg = make_config(*(item for item in TINY if not item.startswith("novelty.")), *overrides)
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+        build(cfg)
+    assert "\n" not in str(err.value)
+    return err.value
+
+
 @pytest.mark.parametrize("override, message", [
-    ("reward.beta=-1", "reward.beta must be a number >= 0; got -1"),
-    ("agent.gamma=1.5", r"agent.gamma must be a number in \(0, 1\]; got 1.5"),
-    ("agent.gamma=0", r"agent.gamma must be a number in \(0, 1\]; got 0"),
-    ("reward.gamma_intrinsic=0", r"reward.gamma_intrinsic must be a number in \(0, 1\]; got 0"),
-    ("agent.loss_function=huber", "agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
-    ("agent.huber_delta=-1", "agent.huber_delta must be a number > 0; got -1"),
+    # checked by the library's constructors, the app naming the key
+    ("reward.beta=-1", r"^reward.beta must be a finite number >= 0; got -1.0$"),
+    ("reward=sum reward.beta=inf", r"^reward.beta must be a finite number >= 0; got inf$"),
+    ("agent.gamma=1.5", r"^agent.gamma must be in \(0, 1\]; got 1.5$"),
+    ("agent.gamma=0", r"^agent.gamma must be in \(0, 1\]; got 0.0$"),
+    ("reward.gamma_intrinsic=0", r"^reward.gamma_intrinsic must be in \(0, 1\]; got 0.0$"),
+    ("reward.mode=dule", r"^reward.mode must be one of extrinsic, intrinsic, sum, dual; got 'dule'$"),
+    ("agent.loss_function=huber", r"^agent.loss_function must be one of l2, smooth_l1, logcosh; got 'huber'$"),
+    ("agent.huber_delta=-1", r"^agent.huber_delta must be > 0; got -1.0$"),
     ("agent.huber_delta=10 agent.loss_function=logcosh",
-     "agent.huber_delta applies to agent.loss_function=smooth_l1 only; "
-     "got agent.huber_delta=10 with agent.loss_function=logcosh"),
-    ("perf.precision=fp16", "perf.precision must be one of fp32, bf16, bf16_large; got 'fp16'"),
-    ("perf.compile=maybe", "perf.compile must be true or false; got 'maybe'"),
-    ("novelty.stats_window=0", "novelty.stats_window must be null or an integer >= 1; got 0"),
-    ("buffer.batch_size=0", "buffer.batch_size must be an integer >= 1; got 0"),
-    ("buffer.size=10", r"buffer.size must be an integer >= buffer.batch_size \(256\); got 10"),
-    ("exploration.min_temperature=0", "exploration.min_temperature must be a number > 0; got 0"),
-    ("logger.backend=paper", "logger.backend must be one of csv, tensorboard, wandb, mlflow, none; got 'paper'"),
-    ("env.id=Pendulum-v1", "env.id: 'Pendulum-v1' has a Box action space; DQN needs a Discrete one"),
-    ("env.id=NoSuchEnv-v0", "env.id: gymnasium cannot make 'NoSuchEnv-v0'"),
-    ("env.threshold=high", "env.threshold must be a number or null; got 'high'"),
-    ("seed=-1", r"seed must be an integer in \[0, 2\*\*32 - 1\]; got -1"),
-    ("seed=4294967296", r"seed must be an integer in \[0, 2\*\*32 - 1\]; got 4294967296"),
-    ("device=cuda:abc", r"device must be 'cpu' or 'cuda\[:N\]' with N below the \d+ CUDA device\(s\) this torch sees; "
-                        "got 'cuda:abc'"),
-    ("device=tpu", "device must be 'cpu' or 'cuda"),
+     r"^agent.huber_delta applies to agent.loss_function='smooth_l1' only; "
+     r"got agent.huber_delta=10.0 with agent.loss_function='logcosh'$"),
+    ("agent.hidden=[]", r"^agent.hidden must be a non-empty sequence of layer widths"),
+    ("agent.tau=2", r"^agent.tau must be between 0 and 1; got 2.0$"),
+    ("novelty.stats_window=0", r"^novelty.stats_window must be None or an integer >= 1; got 0$"),
+    ("novelty.max_reward=0", r"^novelty.max_reward must be > 0; got 0.0$"),
+    ("novelty.latent_size=0", r"^novelty.latent_size must be an integer >= 1; got 0$"),
+    ("novelty=counts novelty.n_bits=30", r"^novelty.n_bits must be an integer in \[1, 24\]; got 30$"),
+    ("exploration.min_temperature=0", r"^exploration.min_temperature must be > 0; got 0.0$"),
+    ("exploration.init_temperature=0.001", r"^exploration.init_temperature must be >= exploration.min_temperature"),
+    # the app's own keys and the rules across keys
+    ("+agent.nope=1", r"^agent.nope is not a config key; agent has hidden, lr, grad_clip, tau, gamma, "),
+    ("+nope=1", r"^nope is not a config key; the config has env, reward, novelty, timing, seed, "),
+    ("novelty.name=nope", r"^novelty.name must be one of autoencoder, rnd, counts; got 'nope'$"),
+    ("perf.precision=fp16", r"^perf.precision must be one of fp32, bf16, bf16_large; got 'fp16'$"),
+    ("buffer.batch_size=0", r"^buffer.batch_size must be an integer >= 1; got 0$"),
+    ("buffer.size=10", r"^buffer.size must be an integer >= buffer.batch_size \(16\); got 10$"),
+    ("logger.backend=paper", r"^logger.backend must be one of csv, tensorboard, wandb, mlflow, none; got 'paper'$"),
+    ("env.id=Pendulum-v1", r"^env.id: 'Pendulum-v1' has a Box action space; DQN needs a Discrete one"),
+    ("env.id=NoSuchEnv-v0", r"^env.id: gymnasium cannot make 'NoSuchEnv-v0'"),
+    ("seed=-1", r"^seed must be an integer in \[0, 2\*\*32 - 1\]; got -1$"),
+    ("seed=4294967296", r"^seed must be an integer in \[0, 2\*\*32 - 1\]; got 4294967296$"),
+    ("device=cuda:abc", r"^device must be 'cpu' or 'cuda\[:N\]' with N below the \d+ CUDA device\(s\) this torch sees; "
+                        "got 'cuda:abc'$"),
+    ("device=tpu", "^device must be 'cpu' or 'cuda"),
 ])
 def test_bad_values_stop_with_one_line_naming_the_key(override, message):
-    with pytest.raises(ConfigError, match=message) as err:
-        validate(make_config(*override.split()))
-    assert "\n" not in str(err.value)
+    assert re.search(message, str(_refusal(*override.split())))
+
+
+@pytest.mark.parametrize("override, key, why", [
+    ("agent.lr=abc", "agent.lr", "could not be converted to Float"),
+    ("perf.compile=maybe", "perf.compile", "Value 'maybe' is not a valid bool"),
+    ("env.threshold=high", "env.threshold", "could not be converted to Float"),
+    ("seed=1.5", "seed", "could not be converted to Integer"),
+    ("novelty.n_bits=3", "novelty.n_bits", "Key 'n_bits' not in 'AutoEncoderConfig'"),  # another detector's key
+])
+def test_a_value_of_the_wrong_type_or_another_detectors_key_is_refused_by_hydra_naming_it(override, key, why):
+    with pytest.raises(ConfigCompositionException) as err:
+        make_config(override)
+    assert f"'{key}'" in str(err.value) or key in str(err.value.__cause__)
+    assert why in f"{err.value} {err.value.__cause__}"
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the refusal of a device this torch lacks")

@@ -118,7 +118,7 @@ def test_actor_rejects_a_continuous_action_spec():
 
 
 def test_actor_rejects_negative_beta():
-    with pytest.raises(ValueError, match="beta must be >= 0; got -1"):
+    with pytest.raises(ValueError, match="beta must be a finite number >= 0; got -1"):
         DuelingQValueActor(DuelingQNetwork(4, 2, num_heads=2), Categorical(2), beta=-1)
 
 
@@ -132,7 +132,7 @@ def test_setting_beta_changes_how_the_actor_combines_the_heads():
     actor.beta = 5.0
     td = actor(TensorDict(observation=torch.randn(7, 4), batch_size=[7]))
     torch.testing.assert_close(td["action_value"], td["action_value_extrinsic"] + 5.0 * td["action_value_intrinsic"])
-    with pytest.raises(ValueError, match="beta must be >= 0; got -2"):
+    with pytest.raises(ValueError, match="beta must be a finite number >= 0; got -2"):
         actor.beta = -2
 
 

@@ -322,7 +322,7 @@ def test_dual_mode_trains_a_dueling_actor_end_to_end():
 @pytest.mark.parametrize("kwargs, match", [
     ({"mode": "dule"}, "mode must be one of extrinsic, intrinsic, sum, dual; got 'dule'"),
     ({"loss_function": "huber"}, "loss_function must be one of l2, smooth_l1, logcosh; got 'huber'"),
-    ({"beta": -0.5}, "beta must be >= 0; got -0.5"),
+    ({"beta": -0.5}, "beta must be a finite number >= 0; got -0.5"),
     ({"huber_delta": 0.0}, "huber_delta must be > 0; got 0.0"),
     ({"huber_delta": 10.0, "loss_function": "l2"},
      "huber_delta applies to loss_function='smooth_l1' only; got huber_delta=10.0 with loss_function='l2'"),
@@ -359,7 +359,7 @@ def test_dual_mode_follows_the_actors_beta_when_it_changes():
     assert loss_fn.beta == 2.0
     loss_fn.beta = 0.3
     assert actor.beta == 0.3 and actor.module[1].module.beta == 0.3
-    with pytest.raises(ValueError, match="beta must be >= 0; got -1"):
+    with pytest.raises(ValueError, match="beta must be a finite number >= 0; got -1"):
         loss_fn.beta = -1
 
 

@@ -26,7 +26,7 @@ def test_run_trains_and_writes_its_outputs(tmp_path):
 def test_bad_value_stops_with_one_line(tmp_path):
     result = run_app("reward.beta=-1", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
     assert result.returncode == 1
-    assert result.stderr.strip() == "error: reward.beta must be a number >= 0; got -1"
+    assert result.stderr.strip() == "error: reward.beta must be a finite number >= 0; got -1.0"
 
 
 def test_another_env_id_in_a_named_env_group_needs_its_threshold(tmp_path):
@@ -105,11 +105,6 @@ def test_resume_auto_names_the_overrides_it_ignores_and_keeps_those_the_run_was_
     assert "- agent.lr=1" in (run_dir / ".hydra" / "overrides.yaml").read_text()  # Hydra's, of this launch
     started_with = [*FAST, "resume=auto", "budget.max_episodes=1"]  # (Hydra keeps hydra.* apart)
     assert (run_dir / "overrides.yaml").read_text().splitlines() == [f"- {item}" for item in started_with]
-    (run_dir / "overrides.yaml").unlink()  # as an older version's run: what it was started with is unknown
-    result = run_app(*first, "agent.lr=1", "budget.max_episodes=3", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert "has no overrides.yaml (an older version's run): the overrides it was started with, and so those " \
-           "ignored now, are unknown" in result.stdout + result.stderr
 
 
 def test_a_key_the_reward_mode_never_reads_is_named(tmp_path):

@@ -144,7 +144,7 @@ def test_an_optuna_trial_that_fails_is_recorded_and_the_study_goes_on(tmp_path):
     result = run_app("-m", "+search=paper_knobs", "hydra.sweeper.n_trials=4", "reward.beta=choice(-1,1)", *FAST,
                      f"hydra.sweep.dir={sweep}", cwd=tmp_path, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert "Failed experiment: reward.beta must be a number >= 0; got -1" in result.stdout + result.stderr
+    assert "Failed experiment: reward.beta must be a finite number >= 0; got -1" in result.stdout + result.stderr
     assert len(list(sweep.glob("trial*"))) == 4 and "best_params" in (sweep / "optimization_results.yaml").read_text()
 
 

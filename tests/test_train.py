@@ -322,9 +322,9 @@ def test_a_run_dir_another_run_is_training_in_is_refused_before_anything_is_writ
     assert sorted(path.name for path in tmp_path.iterdir()) == [".lock"]
 
 
-def test_resume_that_is_not_a_path_is_refused(tiny_cfg, tmp_path):
-    with pytest.raises(ConfigError, match="resume must be null, auto or a run dir; got True"):
-        train(tiny_cfg("resume=true"), tmp_path)
+def test_resume_of_a_dir_without_a_checkpoint_is_refused_naming_it(tiny_cfg, tmp_path):
+    with pytest.raises(FileNotFoundError, match=f"^no checkpoint at {tmp_path / 'none' / 'last.pt'}$"):
+        train(tiny_cfg(f"resume={tmp_path / 'none'}"), tmp_path)
 
 
 def test_resume_auto_starts_fresh_then_skips_a_finished_run(tiny_cfg, tmp_path):

@@ -21,7 +21,7 @@ def _run(root, seed, q_value, solved, reward="intrinsic", checkpoint=True):
     OmegaConf.save(cfg, path / "config.yaml")
     (path / "summary.json").write_text(json.dumps({
         "solved": solved, "stop_reason": "solved" if solved else "max_episodes", "episodes": 10 + seed,
-        "frames": 200, "winning_score": 500.0 if solved else None, "wall_time": 1.0}))
+        "frames": 200, "winning_score": 500.0 if solved else None, "wall_time": 1.0, "format": 2}))
     if checkpoint:
         state = components_state(build(cfg))
         for key, value in state["dqn_loss"].items():

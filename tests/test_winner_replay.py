@@ -29,7 +29,7 @@ def winner_replay(monkeypatch):
 def _run(path, solved):
     path.mkdir(parents=True)
     OmegaConf.save(make_config("env=acrobot"), path / "config.yaml")
-    (path / "summary.json").write_text(json.dumps({"solved": solved}))
+    (path / "summary.json").write_text(json.dumps({"solved": solved, "format": 2}))
     if solved:
         (path / "winner.pt").write_bytes(b"")
 

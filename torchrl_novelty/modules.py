@@ -128,9 +128,18 @@ class DuelingQNetwork(nn.Module):
 
 
 def check_beta(beta: float) -> float:
-    """``beta`` as a float, refused unless ``>= 0`` (the actor's and the loss's weight of the intrinsic part)."""
-    if not beta >= 0:
-        raise ValueError(f"beta must be >= 0; got {beta!r}")
+    """``beta`` as a float, refused unless finite and ``>= 0`` (the actor's and the loss's weight of the intrinsic part).
+
+    Example:
+        >>> check_beta(0.5)
+        0.5
+        >>> check_beta(float("inf"))
+        Traceback (most recent call last):
+        ...
+        ValueError: beta must be a finite number >= 0; got inf
+    """
+    if not (isinstance(beta, (int, float)) and not isinstance(beta, bool) and 0 <= beta < math.inf):
+        raise ValueError(f"beta must be a finite number >= 0; got {beta!r}")
     return float(beta)
 
 

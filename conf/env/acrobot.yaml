@@ -1,3 +1,6 @@
+defaults:
+  - /schema/env@_here_
+
 name: acrobot
 id: Acrobot-v1
 threshold: -100     # gymnasium's reward_threshold and the paper's Table 3

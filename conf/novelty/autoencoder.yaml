@@ -1,4 +1,7 @@
 # The paper's detector (sec. 2.2): 128-64-32-16-LS-16-32-64-128, LS = n_features // 2.
+defaults:
+  - /schema/novelty_autoencoder@_here_
+
 name: autoencoder
 hidden: [128, 64, 32, 16]
 latent_size: null     # null: max(1, n_features // 2)

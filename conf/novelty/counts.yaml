@@ -1,4 +1,7 @@
 # Count-based novelty on SimHash codes: 1 / sqrt(n + 1), counted on the sampled batches.
+defaults:
+  - /schema/novelty_counts@_here_
+
 name: counts
 n_bits: 16
 normalize_obs: true   # the hash's random hyperplanes pass through the origin

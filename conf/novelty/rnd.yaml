@@ -1,4 +1,7 @@
 # Random network distillation: a trained predictor chases a frozen random embedding.
+defaults:
+  - /schema/novelty_rnd@_here_
+
 name: rnd
 hidden: [64, 64]
 embedding_size: 32

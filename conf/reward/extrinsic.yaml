@@ -1,4 +1,7 @@
 # Standard DQN on the env's reward (the baseline).
+defaults:
+  - /schema/reward@_here_
+
 mode: extrinsic
 beta: 1.0
 gamma_intrinsic: 0.99

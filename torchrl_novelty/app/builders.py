@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -11,21 +14,17 @@ from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 
-from torchrl_novelty.detectors import (
-    AutoEncoder,
-    NormalizedObservations,
-    NoveltyDetector,
-    RandomNetworkDistillation,
-    SimHashCounts,
-)
+from torchrl_novelty.detectors import NormalizedObservations, NoveltyDetector
+from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.app.envs import check_env_id, env_threshold, make_env
-from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
+from torchrl_novelty.app.registry import DETECTORS
+from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor, check_beta
 from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
 from torchrl_novelty.precision import bf16_large_linears
 from torchrl_novelty.target_updates import ForeachSoftUpdate
 from torchrl_novelty.transforms import NoveltyReward
 
-__all__ = ["Components", "build", "components_state", "load_components_state", "make_actor", "make_detector"]
+__all__ = ["Components", "build", "components_state", "config_keys", "load_components_state", "make_actor", "make_detector"]
 
 
 @dataclass
@@ -54,29 +53,52 @@ class Components:
     episode_scorer: NoveltyReward | None = None
 
 
+@contextmanager
+def config_keys(group: str, *names: str) -> Iterator[None]:
+    """Names the config key in a constructor's refusal of a value: ``ValueError("beta must be ...")`` raised
+    inside becomes ``ConfigError("reward.beta must be ...")`` for ``config_keys("reward", "beta")``.
+
+    Each value is checked once, by the constructor that takes it; the app only says which key it came from.
+
+    Example:
+        >>> with config_keys("reward", "beta"):
+        ...     check_beta(float("inf"))
+        Traceback (most recent call last):
+        ...
+        torchrl_novelty.app.config.ConfigError: reward.beta must be a finite number >= 0; got inf
+    """
+    keys = {name.rsplit(".", 1)[-1]: name if "." in name else f"{group}.{name}" for name in names}
+    try:
+        yield
+    except ValueError as err:
+        text = str(err)
+        if text.split(" ", 1)[0] not in keys:
+            raise
+        # every parameter the message names reads as its key: "huber_delta applies to loss_function=..."
+        pattern = r"(?<![.\w])(" + "|".join(map(re.escape, keys)) + r")\b"
+        raise ConfigError(re.sub(pattern, lambda match: keys[match.group(1)], text)) from None
+
+
 def make_detector(cfg: DictConfig, n_features: int) -> NoveltyDetector:
-    """The novelty detector named by ``cfg.novelty.name``, behind observation standardisation if asked."""
+    """The novelty detector named by ``cfg.novelty.name`` (:data:`~torchrl_novelty.app.registry.DETECTORS`),
+    behind observation standardisation if asked."""
     novelty = cfg.novelty
-    if novelty.name == "autoencoder":
-        detector = AutoEncoder(n_features, latent_size=novelty.latent_size, hidden=tuple(novelty.hidden))
-    elif novelty.name == "rnd":
-        detector = RandomNetworkDistillation(
-            n_features, embedding_size=novelty.embedding_size, hidden=tuple(novelty.hidden)
-        )
-    else:
-        detector = SimHashCounts(n_features, n_bits=novelty.n_bits, seed=cfg.seed)
-    return NormalizedObservations(detector) if novelty.get("normalize_obs", False) else detector
+    with config_keys("novelty", *novelty.keys()):
+        detector = DETECTORS[novelty.name].make(novelty, n_features, cfg.seed)
+    return NormalizedObservations(detector) if novelty.normalize_obs else detector
 
 
 def make_actor(cfg: DictConfig, env: TransformedEnv) -> DuelingQValueActor:
     """The greedy dueling Q-value actor for ``env`` (two heads when ``reward.mode=dual``)."""
-    network = DuelingQNetwork(
-        env.observation_spec["observation"].shape[-1],
-        env.action_spec.space.n,
-        hidden=tuple(cfg.agent.hidden),
-        num_heads=2 if cfg.reward.mode == "dual" else 1,
-    )
-    return DuelingQValueActor(network, env.action_spec, beta=cfg.reward.beta)
+    with config_keys("agent", "hidden"):
+        network = DuelingQNetwork(
+            env.observation_spec["observation"].shape[-1],
+            env.action_spec.space.n,
+            hidden=tuple(cfg.agent.hidden),
+            num_heads=2 if cfg.reward.mode == "dual" else 1,
+        )
+    with config_keys("reward", "beta"):
+        return DuelingQValueActor(network, env.action_spec, beta=cfg.reward.beta)
 
 
 def build(cfg: DictConfig, first_episode: int = 0) -> Components:
@@ -94,33 +116,39 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         n_features = probe.observation_space.shape[0]
         probe.close()
         detector = make_detector(cfg, n_features).to(device)
-        novelty = NoveltyReward(
-            detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.stats_window,
-            from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
-        ).to(device)
+        with config_keys("novelty", "max_reward", "stats_window"):
+            novelty = NoveltyReward(
+                detector, max_reward=cfg.novelty.max_reward, stats_window=cfg.novelty.stats_window,
+                from_next=cfg.timing.name == "update" or cfg.timing.score_next_state,
+            ).to(device)
     in_env = novelty if cfg.timing.name == "stored" else None
     env = make_env(env_id, seed=cfg.seed, novelty=in_env, episode=first_episode, device=cfg.device)
 
     actor = make_actor(cfg, env).to(device)
     if cfg.perf.precision == "bf16_large":  # before the loss copies the network as its target
         bf16_large_linears(actor.q_network)
-    exploration = BoltzmannExploration(
-        env.action_spec,
-        init_temperature=cfg.exploration.init_temperature,
-        min_temperature=cfg.exploration.min_temperature,
-        decay=cfg.exploration.decay,
-    ).to(device)
-    dqn_loss = DualRewardDQNLoss(
-        actor,
-        cfg.reward.mode,
-        gamma=cfg.agent.gamma,
-        gamma_intrinsic=cfg.reward.gamma_intrinsic,
-        beta=cfg.reward.beta,
-        double_dqn=cfg.agent.double_dqn,
-        loss_function=cfg.agent.loss_function,
-        huber_delta=cfg.agent.huber_delta,
-        intrinsic_episodic=cfg.reward.intrinsic_episodic,
-    )
+    with config_keys("exploration", "init_temperature", "min_temperature", "decay"):
+        exploration = BoltzmannExploration(
+            env.action_spec,
+            init_temperature=cfg.exploration.init_temperature,
+            min_temperature=cfg.exploration.min_temperature,
+            decay=cfg.exploration.decay,
+        ).to(device)
+    with config_keys("agent", "reward.mode", "gamma", "reward.gamma_intrinsic", "reward.beta", "loss_function",
+                     "huber_delta"):
+        dqn_loss = DualRewardDQNLoss(
+            actor,
+            cfg.reward.mode,
+            gamma=cfg.agent.gamma,
+            gamma_intrinsic=cfg.reward.gamma_intrinsic,
+            beta=cfg.reward.beta,
+            double_dqn=cfg.agent.double_dqn,
+            loss_function=cfg.agent.loss_function,
+            huber_delta=cfg.agent.huber_delta,
+            intrinsic_episodic=cfg.reward.intrinsic_episodic,
+        )
+    with config_keys("agent", "tau"):
+        target_updater = ForeachSoftUpdate(dqn_loss, tau=cfg.agent.tau)
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer.size, device=device),
         batch_size=cfg.buffer.batch_size,
@@ -131,7 +159,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         exploration=exploration,
         policy=actor.exploring(exploration),
         dqn_loss=dqn_loss,
-        target_updater=ForeachSoftUpdate(dqn_loss, tau=cfg.agent.tau),
+        target_updater=target_updater,
         dqn_optimizer=torch.optim.Adam(dqn_loss.parameters(), lr=cfg.agent.lr, fused=cfg.perf.fused_adam),
         buffer=buffer,
         threshold=env_threshold(env_id, cfg.env.threshold),

@@ -184,8 +184,6 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     """
     checkpoint = None
     resume = cfg.get("resume")
-    if resume is not None and not isinstance(resume, str):
-        raise ConfigError(f"resume must be null, auto or a run dir; got {resume!r}")
     if resume == "auto":
         resume = run_dir if (Path(run_dir) / "last.pt").is_file() else None
     if resume:
