@@ -12,7 +12,7 @@ from torch import nn
 from conftest import TINY, make_config
 from torchrl_novelty.app.builders import build
 from torchrl_novelty.app.config import ConfigError, reward_mode_ignores, validate
-from torchrl_novelty.objectives import DualRewardDQNLoss
+from torchrl_novelty.objectives import NoveltyDQNLoss
 from torchrl_novelty.app.train import train
 from torchrl_novelty.transforms import NoveltyReward
 
@@ -287,7 +287,7 @@ def _loss_value(mode: str, **kwargs) -> float:
         ("next", "intrinsic_reward"): torch.rand(4, 1), ("next", "terminated"): torch.tensor([[False], [True]] * 2),
     }, batch_size=[4])
     kwargs = {"gamma": 0.9, "gamma_intrinsic": 0.8, "action_space": "categorical", **kwargs}
-    return DualRewardDQNLoss(network, mode, **kwargs)(batch)["loss"].item()
+    return NoveltyDQNLoss(network, mode, **kwargs)(batch)["loss"].item()
 
 
 @pytest.mark.parametrize("mode", ["extrinsic", "intrinsic", "sum"])

@@ -21,7 +21,7 @@ from torchrl.objectives import SoftUpdate
 
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.modules import HEAD_KEYS, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.objectives import NoveltyDQNLoss, NoveltyLoss
 
 Q_EXT = [[1.0, 2.0], [3.0, 0.0]]  # Q(s0, .), Q(s1, .)
 Q_INT = [[0.0, 6.0], [0.0, 4.0]]
@@ -59,9 +59,9 @@ def _batch(terminated=(False, True), truncated=(False, False)) -> TensorDict:
     )
 
 
-def _loss(mode, *tables, **kwargs) -> DualRewardDQNLoss:
+def _loss(mode, *tables, **kwargs) -> NoveltyDQNLoss:
     kwargs = {"loss_function": "l2", "gamma": 0.9, "gamma_intrinsic": 0.5, "action_space": "categorical", **kwargs}
-    return DualRewardDQNLoss(_table_network(*tables), mode, **kwargs)
+    return NoveltyDQNLoss(_table_network(*tables), mode, **kwargs)
 
 
 def _check(loss_fn, batch, predictions, targets, key="loss"):
@@ -161,7 +161,7 @@ def test_loss_functions_on_the_same_errors(loss_function):
 def test_huber_delta_caps_each_samples_gradient_at_delta():
     # errors Q - y: -1.7 (row 0, quadratic under delta 2) and 4.0 (row 1, linear past it)
     network = _table_network(Q_EXT)
-    loss_fn = DualRewardDQNLoss(network, "extrinsic", gamma=0.9, loss_function="smooth_l1", huber_delta=2.0,
+    loss_fn = NoveltyDQNLoss(network, "extrinsic", gamma=0.9, loss_function="smooth_l1", huber_delta=2.0,
                                 action_space="categorical")
     out = loss_fn(_batch())
     torch.testing.assert_close(out["loss"], torch.tensor((0.5 * 1.7**2 + 2.0 * (4.0 - 1.0)) / 2))
@@ -252,7 +252,7 @@ def test_the_loss_trains_its_own_parameters_after_a_deepcopy_or_an_assigning_loa
 
 def test_an_actor_whose_parameters_were_replaced_behind_the_loss_is_refused():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
-    loss_fn = DualRewardDQNLoss(actor, "extrinsic")
+    loss_fn = NoveltyDQNLoss(actor, "extrinsic")
     other = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
     actor.load_state_dict(other.state_dict(), assign=True)
     with pytest.raises(RuntimeError, match="replaced after the loss was built .* assign=True"):
@@ -261,7 +261,7 @@ def test_an_actor_whose_parameters_were_replaced_behind_the_loss_is_refused():
 
 def test_gradients_reach_the_online_network_only():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,)), Categorical(2))
-    loss_fn = DualRewardDQNLoss(actor, "extrinsic")
+    loss_fn = NoveltyDQNLoss(actor, "extrinsic")
     loss_fn(_batch())["loss"].backward()
     assert all(p.grad is not None for p in actor.parameters())
     assert all(p.grad is None for p in loss_fn.target_value_network_params.values(True, True))
@@ -306,7 +306,7 @@ def test_set_keys_remaps_the_reward():
 def test_dual_mode_trains_a_dueling_actor_end_to_end():
     torch.manual_seed(0)
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(16,), num_heads=2), Categorical(2))
-    loss_fn = DualRewardDQNLoss(actor, "dual")
+    loss_fn = NoveltyDQNLoss(actor, "dual")
     optim = torch.optim.Adam(loss_fn.parameters(), lr=1e-2)
     first = loss_fn(_batch())["loss"].item()
     for _ in range(100):
@@ -336,25 +336,25 @@ def test_bad_arguments_name_the_parameter_and_the_choices(kwargs, match):
     mode = kwargs.pop("mode")
     kwargs.setdefault("action_space", "categorical")
     with pytest.raises(ValueError, match=match):
-        DualRewardDQNLoss(_table_network(Q_EXT), mode, **kwargs)
+        NoveltyDQNLoss(_table_network(Q_EXT), mode, **kwargs)
 
 
 def test_dual_mode_needs_a_two_head_network():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2), Categorical(2))
     with pytest.raises(ValueError, match="mode 'dual' needs a two-head Q-network"):
-        DualRewardDQNLoss(actor, "dual")
+        NoveltyDQNLoss(actor, "dual")
 
 
 def test_dual_mode_takes_beta_from_the_actor_and_refuses_another():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, num_heads=2), Categorical(2), beta=0.1)
-    assert DualRewardDQNLoss(actor, "dual").beta == 0.1
+    assert NoveltyDQNLoss(actor, "dual").beta == 0.1
     with pytest.raises(ValueError, match="beta=1.0 differs from the value network's beta=0.1"):
-        DualRewardDQNLoss(actor, "dual", beta=1.0)
+        NoveltyDQNLoss(actor, "dual", beta=1.0)
 
 
 def test_dual_mode_follows_the_actors_beta_when_it_changes():
     actor = DuelingQValueActor(DuelingQNetwork(2, 2, num_heads=2), Categorical(2), beta=0.1)
-    loss_fn = DualRewardDQNLoss(actor, "dual")
+    loss_fn = NoveltyDQNLoss(actor, "dual")
     actor.beta = 2.0  # e.g. a schedule on the actor: the loss's next action must be picked the same way
     assert loss_fn.beta == 2.0
     loss_fn.beta = 0.3
@@ -377,7 +377,7 @@ def test_a_value_estimator_is_refused_with_where_the_discounts_go():
 
 
 def test_an_empty_batch_is_refused_rather_than_a_nan_loss():
-    with pytest.raises(ValueError, match=r"DualRewardDQNLoss: an empty batch \(batch size \(0,\)\)"):
+    with pytest.raises(ValueError, match=r"NoveltyDQNLoss: an empty batch \(batch size \(0,\)\)"):
         _loss("extrinsic", Q_EXT)(_batch()[:0])
     with pytest.raises(ValueError, match=r"NoveltyLoss: an empty batch \(observations of shape \(0, 2\)\)"):
         NoveltyLoss(AutoEncoder(2))(TensorDict(observation=torch.zeros(0, 2), batch_size=[0]))
@@ -425,3 +425,12 @@ def test_novelty_loss_rejects_a_module_without_loss():
     message = r"detector must have a loss\(obs\) method \(see torchrl_novelty.detectors\); got Linear"
     with pytest.raises(TypeError, match=message):
         NoveltyLoss(nn.Linear(2, 2))
+
+
+def test_the_former_name_of_the_loss_still_builds_it_and_warns():
+    from torchrl_novelty import DualRewardDQNLoss
+
+    actor = DuelingQValueActor(DuelingQNetwork(2, 2, hidden=(8,), num_heads=2), Categorical(2))
+    with pytest.warns(DeprecationWarning, match="DualRewardDQNLoss is now NoveltyDQNLoss"):
+        loss = DualRewardDQNLoss(actor, "dual")
+    assert isinstance(loss, NoveltyDQNLoss) and loss.mode == "dual"

@@ -10,14 +10,14 @@ from torchrl.data import Categorical
 from torchrl.objectives import SoftUpdate
 
 from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss
+from torchrl_novelty.objectives import NoveltyDQNLoss
 from torchrl_novelty.target_updates import ForeachSoftUpdate
 
 
 def test_foreach_soft_update_matches_torchrls_soft_update_on_every_parameter():
     torch.manual_seed(0)
     actor = DuelingQValueActor(DuelingQNetwork(3, 2, hidden=(8, 4), num_heads=2), Categorical(2))
-    losses = [DualRewardDQNLoss(copy.deepcopy(actor), "dual", action_space="categorical") for _ in range(2)]
+    losses = [NoveltyDQNLoss(copy.deepcopy(actor), "dual", action_space="categorical") for _ in range(2)]
     updaters = [SoftUpdate(losses[0], tau=0.1), ForeachSoftUpdate(losses[1], tau=0.1)]
     for step in range(3):
         for loss_fn, updater in zip(losses, updaters):
@@ -37,7 +37,7 @@ def test_buffers_are_left_as_torchrls_soft_update_leaves_them():
     torch.manual_seed(0)
     network = nn.Sequential(nn.Linear(3, 8), nn.BatchNorm1d(8), nn.ReLU(), nn.Linear(8, 2))
     actor = TensorDictModule(network, in_keys=["observation"], out_keys=["action_value"])
-    losses = [DualRewardDQNLoss(copy.deepcopy(actor), "extrinsic", action_space="categorical") for _ in range(2)]
+    losses = [NoveltyDQNLoss(copy.deepcopy(actor), "extrinsic", action_space="categorical") for _ in range(2)]
     updaters = [SoftUpdate(losses[0], tau=0.1), ForeachSoftUpdate(losses[1], tau=0.1)]
     for loss_fn, updater in zip(losses, updaters):
         with torch.no_grad():
@@ -50,7 +50,7 @@ def test_buffers_are_left_as_torchrls_soft_update_leaves_them():
 
 
 def test_the_updates_follow_the_loss_through_a_later_cast():
-    loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
+    loss_fn = NoveltyDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
     updater = ForeachSoftUpdate(loss_fn, tau=0.5)
     loss_fn.to(torch.float64)
     with torch.no_grad():
@@ -63,7 +63,7 @@ def test_the_updates_follow_the_loss_through_a_later_cast():
 
 
 def test_the_updates_follow_the_loss_through_a_load_state_dict_with_assign():
-    loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
+    loss_fn = NoveltyDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
     updater = ForeachSoftUpdate(loss_fn, tau=0.5)
     loss_fn.load_state_dict({key: value + 1.0 for key, value in loss_fn.state_dict().items()}, assign=True)
     with torch.no_grad():  # new leaves, and the online ones move: TorchRL's SoftUpdate would update the old ones
@@ -76,6 +76,6 @@ def test_the_updates_follow_the_loss_through_a_load_state_dict_with_assign():
 
 @pytest.mark.parametrize("tau", [-0.1, 1.5])
 def test_a_tau_outside_0_1_is_refused(tau):
-    loss_fn = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
+    loss_fn = NoveltyDQNLoss(DuelingQValueActor(DuelingQNetwork(3, 2), Categorical(2)), "intrinsic")
     with pytest.raises(ValueError, match=f"tau must be between 0 and 1; got {tau}"):
         ForeachSoftUpdate(loss_fn, tau=tau)

@@ -6,7 +6,7 @@ Reference implementation of Kubovčik, Dirgová Luptáková and Pospíchal,
 
 from torchrl_novelty.detectors import AutoEncoder, NoveltyDetector
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyDQNLoss, NoveltyLoss
 from torchrl_novelty.target_updates import ForeachSoftUpdate
 from torchrl_novelty.transforms import NoveltyReward
 
@@ -17,6 +17,7 @@ __all__ = [
     "DuelingQNetwork",
     "DuelingQValueActor",
     "ForeachSoftUpdate",
+    "NoveltyDQNLoss",
     "NoveltyDetector",
     "NoveltyLoss",
     "NoveltyReward",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,9 +18,9 @@ from torchrl.objectives.utils import distance_loss
 from torchrl_novelty.detectors import NoveltyDetector
 from torchrl_novelty.modules import HEAD_KEYS, check_beta
 
-__all__ = ["DualRewardDQNLoss", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
+__all__ = ["DualRewardDQNLoss", "NoveltyDQNLoss", "NoveltyLoss", "REWARD_MODES", "LOSS_FUNCTIONS"]
 
-#: Which rewards the Q-network learns from (see :class:`DualRewardDQNLoss`).
+#: Which rewards the Q-network learns from (see :class:`NoveltyDQNLoss`).
 REWARD_MODES = ("extrinsic", "intrinsic", "sum", "dual")
 #: Distances between the predicted and the target Q-value.
 LOSS_FUNCTIONS = ("l2", "smooth_l1", "logcosh")
@@ -37,7 +38,7 @@ def _log_cosh(diff: torch.Tensor) -> torch.Tensor:
     return abs_diff + torch.nn.functional.softplus(-2.0 * abs_diff) - math.log(2.0)
 
 
-class DualRewardDQNLoss(LossModule):
+class NoveltyDQNLoss(LossModule):
     """DQN loss on the extrinsic reward, the intrinsic reward, their sum, or both heads.
 
     The reward modes follow Kubovčik et al., "Signal Novelty Detection as an
@@ -93,9 +94,9 @@ class DualRewardDQNLoss(LossModule):
         >>> from torchrl.data import Categorical
         >>> from torchrl.objectives import SoftUpdate
         >>> from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
-        >>> from torchrl_novelty.objectives import DualRewardDQNLoss
+        >>> from torchrl_novelty.objectives import NoveltyDQNLoss
         >>> actor = DuelingQValueActor(DuelingQNetwork(4, 2, num_heads=2), Categorical(2))
-        >>> loss_fn = DualRewardDQNLoss(actor, "dual", gamma_intrinsic=0.9)
+        >>> loss_fn = NoveltyDQNLoss(actor, "dual", gamma_intrinsic=0.9)
         >>> target_updater = SoftUpdate(loss_fn, tau=0.01)
         >>> batch = TensorDict({
         ...     "observation": torch.randn(8, 4),
@@ -258,7 +259,7 @@ class DualRewardDQNLoss(LossModule):
         if module_leaf is not leaf:
             if leaf is self.__dict__["_bound_leaf"]:
                 raise RuntimeError(
-                    "DualRewardDQNLoss: the value network's parameters were replaced after the loss was built "
+                    "NoveltyDQNLoss: the value network's parameters were replaced after the loss was built "
                     "(a load_state_dict(..., assign=True) on the actor?), so the loss would train tensors the actor "
                     "no longer uses; load without assign=True, or into the loss, or build the loss again"
                 )
@@ -286,8 +287,8 @@ class DualRewardDQNLoss(LossModule):
     def make_value_estimator(self, value_type: Any = None, **hyperparams: Any) -> None:
         """Refused: the loss computes its one-step targets itself, one per head (eq. 4/5)."""
         raise NotImplementedError(
-            "DualRewardDQNLoss computes its one-step TD targets itself (one per reward head, eq. 4/5) and takes "
-            "no value estimator; set the discounts with DualRewardDQNLoss(..., gamma=..., gamma_intrinsic=...)"
+            "NoveltyDQNLoss computes its one-step TD targets itself (one per reward head, eq. 4/5) and takes "
+            "no value estimator; set the discounts with NoveltyDQNLoss(..., gamma=..., gamma_intrinsic=...)"
         )
 
     @property
@@ -324,7 +325,7 @@ class DualRewardDQNLoss(LossModule):
         if tuple(action.shape) not in expected:
             other = "categorical" if self.action_space == "one-hot" else "one-hot"
             raise ValueError(
-                f"DualRewardDQNLoss: {self.tensor_keys.action!r} has shape {tuple(action.shape)}; expected "
+                f"NoveltyDQNLoss: {self.tensor_keys.action!r} has shape {tuple(action.shape)}; expected "
                 f"{' or '.join(map(str, expected))} for action_space={self.action_space!r} ({n_actions} actions); "
                 f"{other} actions need a loss built with action_space={other!r}"
             )
@@ -334,7 +335,7 @@ class DualRewardDQNLoss(LossModule):
         try:
             return q.gather(-1, index)
         except RuntimeError:  # gather's own bounds check: naming the key costs nothing on the way that works
-            raise ValueError(f"DualRewardDQNLoss: {self.tensor_keys.action!r} holds an action index outside "
+            raise ValueError(f"NoveltyDQNLoss: {self.tensor_keys.action!r} holds an action index outside "
                              f"[0, {n_actions}) (values {int(index.min())} to {int(index.max())})") from None
 
     def _run(self, network: TensorDictModule, tensordict: TensorDictBase) -> list[torch.Tensor]:
@@ -370,7 +371,7 @@ class DualRewardDQNLoss(LossModule):
             shape = next_td.get(key).shape
             if shape != expected:
                 raise ValueError(
-                    f"DualRewardDQNLoss: ('next', {key!r}) has shape {tuple(shape)}; expected "
+                    f"NoveltyDQNLoss: ('next', {key!r}) has shape {tuple(shape)}; expected "
                     f"{tuple(expected)}, the batch shape then 1, as TorchRL envs write it"
                 )
 
@@ -378,9 +379,9 @@ class DualRewardDQNLoss(LossModule):
         """Computes the loss on a batch of transitions sampled from a replay buffer."""
         missing = self._missing(tensordict)
         if missing:
-            raise KeyError(f"DualRewardDQNLoss (mode {self.mode!r}) is missing keys {missing}")
+            raise KeyError(f"NoveltyDQNLoss (mode {self.mode!r}) is missing keys {missing}")
         if not tensordict.batch_size.numel():  # (TensorDict.numel() of an empty batch is 1)
-            raise ValueError(f"DualRewardDQNLoss: an empty batch (batch size {tuple(tensordict.batch_size)}) has no loss")
+            raise ValueError(f"NoveltyDQNLoss: an empty batch (batch size {tuple(tensordict.batch_size)}) has no loss")
         keys = self.tensor_keys
         next_td = tensordict.get("next")
         q_taken = [
@@ -416,6 +417,18 @@ class DualRewardDQNLoss(LossModule):
         if self.loss_function == "smooth_l1":
             return torch.nn.functional.huber_loss(prediction, target, delta=self.huber_delta)
         return distance_loss(prediction, target, self.loss_function).mean()
+
+
+class DualRewardDQNLoss(NoveltyDQNLoss):
+    """The former name of :class:`NoveltyDQNLoss` (it serves all four reward modes, not only ``dual``).
+
+    Deprecated: it warns once per construction and will be removed; use :class:`NoveltyDQNLoss`.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        warnings.warn("DualRewardDQNLoss is now NoveltyDQNLoss (it serves every reward mode); the old name will be "
+                      "removed", DeprecationWarning, stacklevel=2)
+        super().__init__(*args, **kwargs)
 
 
 class NoveltyLoss(LossModule):

@@ -23,16 +23,16 @@ class ForeachSoftUpdate(SoftUpdate):
     it before loading a checkpoint's target parameters, not after.
 
     Args:
-        loss_module: a loss with target parameters (e.g. :class:`~torchrl_novelty.objectives.DualRewardDQNLoss`).
+        loss_module: a loss with target parameters (e.g. :class:`~torchrl_novelty.objectives.NoveltyDQNLoss`).
         tau: the Polyak weight of the source.
 
     Examples:
         >>> import torch
         >>> from torchrl.data import Categorical
         >>> from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
-        >>> from torchrl_novelty.objectives import DualRewardDQNLoss
+        >>> from torchrl_novelty.objectives import NoveltyDQNLoss
         >>> from torchrl_novelty.target_updates import ForeachSoftUpdate
-        >>> loss = DualRewardDQNLoss(DuelingQValueActor(DuelingQNetwork(4, 2), Categorical(2)), "intrinsic")
+        >>> loss = NoveltyDQNLoss(DuelingQValueActor(DuelingQNetwork(4, 2), Categorical(2)), "intrinsic")
         >>> updater = ForeachSoftUpdate(loss, tau=0.5)
         >>> with torch.no_grad():
         ...     _ = loss.value_network_params.apply(lambda p: p.add_(1.0))

@@ -45,7 +45,8 @@ from benchmarks.common import RESULTS, ROOT
 from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
 from torchrl_novelty.app.rundir import buffer_dirs, continuation_problem
 from torchrl_novelty.app.overrides import hydra_override
-from torchrl_novelty.app.config import BUDGET_STOPS, StopReason, budget_left, reward_mode_ignores
+from torchrl_novelty.app.config import reward_mode_ignores
+from torchrl_novelty.app.stops import BUDGET_STOPS, StopReason, budget_left
 from torchrl_novelty.analysis.report import write_report
 from torchrl_novelty.analysis.runs import default_choices
 from torchrl_novelty.app.signals import StopRequest

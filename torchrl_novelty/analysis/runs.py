@@ -19,7 +19,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_novelty.app.config import ABSENT, OUTCOME_STOPS
+from torchrl_novelty.app.config import ABSENT
+from torchrl_novelty.app.stops import OUTCOME_STOPS
 from torchrl_novelty.app.defaults import GROUP_KEYS, compose_defaults, default_choices, group_overrides
 from torchrl_novelty.app.rundir import RUN_DIR_FORMAT, read_summary, saved_overrides
 

@@ -19,7 +19,7 @@ from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.app.envs import check_env_id, env_threshold, make_env
 from torchrl_novelty.app.registry import DETECTORS
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQNetwork, DuelingQValueActor, check_beta
-from torchrl_novelty.objectives import DualRewardDQNLoss, NoveltyLoss
+from torchrl_novelty.objectives import NoveltyDQNLoss, NoveltyLoss
 from torchrl_novelty.precision import bf16_large_linears
 from torchrl_novelty.target_updates import ForeachSoftUpdate
 from torchrl_novelty.transforms import NoveltyReward
@@ -42,7 +42,7 @@ class Components:
     actor: DuelingQValueActor
     exploration: BoltzmannExploration
     policy: TensorDictSequential
-    dqn_loss: DualRewardDQNLoss
+    dqn_loss: NoveltyDQNLoss
     target_updater: ForeachSoftUpdate
     dqn_optimizer: torch.optim.Optimizer
     buffer: TensorDictReplayBuffer
@@ -136,7 +136,7 @@ def build(cfg: DictConfig, first_episode: int = 0) -> Components:
         ).to(device)
     with config_keys("agent", "reward.mode", "gamma", "reward.gamma_intrinsic", "reward.beta", "loss_function",
                      "huber_delta"):
-        dqn_loss = DualRewardDQNLoss(
+        dqn_loss = NoveltyDQNLoss(
             actor,
             cfg.reward.mode,
             gamma=cfg.agent.gamma,

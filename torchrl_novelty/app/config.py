@@ -1,10 +1,10 @@
-"""Validation of the composed Hydra config, before anything is built."""
+"""The checks of a composed config that no constructor owns, before anything is built."""
 
 from __future__ import annotations
 
 import dataclasses
 import importlib.util
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +15,8 @@ from omegaconf.errors import MissingMandatoryValue
 from torchrl_novelty.app.envs import check_env_id, env_threshold
 from torchrl_novelty.app.registry import DETECTORS, IGNORED_BY_REWARD_MODE
 
-__all__ = ["ABSENT", "BUDGET_STOPS", "CONF_DIR", "FINISHED_STOPS", "LOGGERS", "OUTCOME_STOPS",
-           "TARGET_INITS", "TIMINGS", "ConfigError", "StopReason", "budget_left", "reward_mode_ignores",
-           "validate"]
+__all__ = ["ABSENT", "CONF_DIR", "LOGGERS", "PRECISIONS", "TARGET_INITS", "TIMINGS", "ConfigError",
+           "reward_mode_ignores", "validate"]
 
 #: The app's config groups (``conf/`` of the repository, shipped inside the package).
 CONF_DIR = Path(__file__).resolve().parent / "conf"
@@ -30,44 +29,8 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 ABSENT = object()
 
 
-class StopReason:
-    """Why a run stopped: ``summary.json``'s ``stop_reason``, kept as plain strings so that the JSON and
-    the checkpoints (read with ``weights_only=True``) hold them as they are.
-
-    Example:
-        >>> StopReason.MAX_FRAMES in BUDGET_STOPS, StopReason.INTERRUPTED in FINISHED_STOPS
-        (True, False)
-    """
-
-    SOLVED = "solved"  #: an episode's extrinsic score beat the env's threshold
-    MAX_EPISODES = "max_episodes"
-    MAX_FRAMES = "max_frames"
-    INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM; the run can resume
-    NON_FINITE = "non_finite"  #: a NaN or inf in a reward, a loss or the action values
-
-
-#: Stop reasons of a run its budget stopped: it can continue under a larger one.
-BUDGET_STOPS = (StopReason.MAX_EPISODES, StopReason.MAX_FRAMES)
-#: Stop reasons of a finished run (not interrupted, not broken by a NaN).
-FINISHED_STOPS = (StopReason.SOLVED, *BUDGET_STOPS)
-#: Stop reasons of a run whose outcome is known: finished, or diverged (a NaN is a failure of the method).
-OUTCOME_STOPS = (*FINISHED_STOPS, StopReason.NON_FINITE)
-
-
 class ConfigError(ValueError):
     """A config value is invalid; the message names the key, the value and what is allowed."""
-
-
-def budget_left(budget: Mapping[str, Any], episodes: int, frames: int) -> bool:
-    """Whether a run at ``episodes`` and ``frames`` is within ``budget`` (``max_episodes``, ``max_frames``).
-
-    Example:
-        >>> budget_left({"max_episodes": 2000, "max_frames": 150000}, 750, 150000)
-        False
-        >>> budget_left({"max_episodes": 2000, "max_frames": None}, 750, 150000)
-        True
-    """
-    return episodes < budget["max_episodes"] and frames < (budget["max_frames"] or float("inf"))
 
 
 def _get(cfg: DictConfig, key: str, allowed: str = "a value") -> Any:

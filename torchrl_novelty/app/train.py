@@ -30,7 +30,8 @@ from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_check
 from torchrl_novelty.app.rundir import (RUN_DIR_FORMAT, buffer_dir, continuation_problem, discard_earlier_outputs, read_summary,
                                         run_dir_lock, save_overrides, save_resumable, write_summary)
 from torchrl_novelty.app.overrides import resume_override
-from torchrl_novelty.app.config import FINISHED_STOPS, ConfigError, StopReason, budget_left, validate
+from torchrl_novelty.app.config import ConfigError, validate
+from torchrl_novelty.app.stops import FINISHED_STOPS, StopReason, budget_left
 from torchrl_novelty.app.envs import env_threshold
 from torchrl_novelty.app.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
 from torchrl_novelty.app.metrics import MetricsWriter, cpu_model
