@@ -1,4 +1,4 @@
-"""Losses: the dual-reward DQN loss and the novelty detector's training loss."""
+"""Losses: the DQN loss with a novelty reward (four reward modes) and the novelty detector's training loss."""
 
 from __future__ import annotations
 
