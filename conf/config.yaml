@@ -13,6 +13,9 @@ device: cpu
 threads: 1            # torch threads per run; 1 lets two runs share two cores
 resume: null          # a run dir to continue from its last.pt (with its own config; budget.* given here apply); auto: this run's own dir if it has one
 
+stop: first_win       # first_win (the paper's) | greedy_solved: train on past the first win, within the budget,
+                      # until a greedy evaluation's mean is above the threshold (needs eval.every)
+
 budget:
   max_episodes: 2000  # the paper's "Epochs"
   max_frames: null    # optional cap on env frames
@@ -51,6 +54,10 @@ logger:
   backend: csv        # csv | tensorboard | wandb (offline) | mlflow | none
   progress: true      # tqdm progress bar
   checkpoint_every: 100   # episodes between resumable checkpoints (0: only at exit)
+
+eval:                 # greedy evaluation during training, on its own env and seeds: training is unchanged by it
+  every: 10000        # env frames between evaluations; null: none
+  episodes: 10        # greedy episodes per evaluation
 
 hydra:
   job:

@@ -120,3 +120,13 @@ def test_a_run_dir_is_held_by_one_process_at_a_time_and_freed_on_exit(tmp_path):
             pass
     with run_dir_lock(tmp_path):  # released
         pass
+
+
+@pytest.mark.parametrize("continuing, left", [(False, set()), (True, {"best.pt", "greedy_eval.csv"})])
+def test_a_fresh_run_discards_the_earlier_runs_evaluations_during_training(tmp_path, continuing, left):
+    from torchrl_novelty.app.rundir import BEST_FILE, GREEDY_EVAL_FILE, discard_earlier_outputs
+
+    for name in (BEST_FILE, GREEDY_EVAL_FILE):
+        (tmp_path / name).write_text("the earlier run's")
+    discard_earlier_outputs(tmp_path, continuing=continuing)  # a continuation's evaluator trims them itself
+    assert {path.name for path in tmp_path.iterdir()} == left

@@ -26,6 +26,10 @@ class Progress:
     stop_reason: str | None = None
     #: the frame count when the last finished episode ended (a run stopped mid-episode cannot continue exactly)
     episode_end_frame: int = 0
+    #: the first training episode above the threshold (the paper's success): its index, last frame and score
+    first_win_episode: int | None = None
+    first_win_frames: int | None = None
+    winning_score: float | None = None
 
 
 class CheckpointError(ValueError):

@@ -14,6 +14,7 @@ from omegaconf.errors import MissingMandatoryValue
 
 from torchrl_novelty.app.envs import check_env_id, env_threshold
 from torchrl_novelty.app.registry import DETECTORS, IGNORED_BY_REWARD_MODE
+from torchrl_novelty.app.stops import STOP_RULES
 
 __all__ = ["ABSENT", "CONF_DIR", "LOGGERS", "PRECISIONS", "TARGET_INITS", "TIMINGS", "ConfigError",
            "reward_mode_ignores", "validate"]
@@ -97,7 +98,7 @@ def validate(cfg: DictConfig) -> None:
     class takes are checked by its constructor when :func:`~torchrl_novelty.app.builders.build` builds
     it (the error then names the config key). Left here: keys added with ``+`` that the schema does not
     declare, a value left ``???``, the app's own keys (seed, threads, device, budget, buffer, collector,
-    learning rates and clips, target init, timing, precision, logger) and the env.
+    learning rates and clips, target init, timing, precision, logger, evaluation, stop rule) and the env.
 
     Args:
         cfg: the composed config (``conf/config.yaml`` and its groups).
@@ -130,6 +131,11 @@ def validate(cfg: DictConfig) -> None:
     if package is not None and importlib.util.find_spec(package) is None:
         raise ConfigError(f"logger.backend={backend} needs the {package} package: pip install {package}")
     _require(cfg, "logger.checkpoint_every", lambda v: v >= 0, "an integer >= 0")
+    every = _require(cfg, "eval.every", lambda v: v is None or v >= 1, "null or an integer >= 1")
+    _require(cfg, "eval.episodes", lambda v: v >= 1, "an integer >= 1")
+    _require(cfg, "stop", lambda v: v in STOP_RULES, f"one of {', '.join(STOP_RULES)}")
+    if cfg.stop == "greedy_solved" and every is None:
+        raise ConfigError("stop=greedy_solved needs greedy evaluations to stop on: set eval.every (got null)")
     env_id = _require(cfg, "env.id", lambda v: bool(v), "a gymnasium env id")
     try:
         check_env_id(env_id).close()

@@ -20,7 +20,7 @@ from typing import Any
 import torch
 from torchrl.record.loggers import Logger, get_logger
 
-__all__ = ["METRICS", "TIMING", "MetricsWriter", "cpu_model", "read_metrics"]
+__all__ = ["METRICS", "TIMING", "CsvTable", "MetricsWriter", "cpu_model", "read_metrics"]
 
 METRICS = (
     "episode",
@@ -46,15 +46,18 @@ def _format(value: Any) -> str:
     return str(value)
 
 
-class _CsvTable:
-    def __init__(self, path: Path, columns: tuple[str, ...], keep_until_episode: int | None) -> None:
+class CsvTable:
+    """A CSV file of ``columns``, flushed every row; a resumed run keeps the rows whose ``key`` is at most
+    ``keep_until`` (those logged before its checkpoint), a fresh run (``keep_until=None``) none."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...], keep_until: int | None, key: str = "episode") -> None:
         self.columns = columns
-        rows = read_metrics(path) if keep_until_episode is not None and path.is_file() else []
+        rows = read_metrics(path) if keep_until is not None and path.is_file() else []
         self._file = open(path, "w", newline="")
         self._writer = csv.writer(self._file)
         self._writer.writerow(columns)
         for row in rows:
-            if int(row["episode"]) <= keep_until_episode:
+            if int(row[key]) <= keep_until:
                 self._writer.writerow([row[c] for c in columns])
         self._file.flush()
 
@@ -96,8 +99,8 @@ class MetricsWriter:
         resume_episode: int | None = None,
         resume_frames: int | None = None,
     ) -> None:
-        self.metrics = _CsvTable(run_dir / "metrics.csv", METRICS, resume_episode)
-        self.timing = _CsvTable(run_dir / "timing.csv", TIMING, resume_episode)
+        self.metrics = CsvTable(run_dir / "metrics.csv", METRICS, resume_episode)
+        self.timing = CsvTable(run_dir / "timing.csv", TIMING, resume_episode)
         self.logger: Logger | None = None
         if backend == "csv":  # a fresh run drops every row an earlier run in this dir left
             _drop_csv_scalars_after(run_dir / "logs", resume_frames or 0)
@@ -113,12 +116,16 @@ class MetricsWriter:
         """Records one episode (keys of :data:`METRICS` and :data:`TIMING`)."""
         self.metrics.write(row)
         self.timing.write(row)
-        if self.logger is not None:
-            for key, value in row.items():
-                if key not in ("episode", "frames") and value is not None and not (
-                    isinstance(value, float) and math.isnan(value)
-                ):
-                    self.logger.log_scalar(key, float(value), step=int(row["frames"]))
+        self.log_scalars({key: value for key, value in row.items() if key not in ("episode", "frames")},
+                         int(row["frames"]))
+
+    def log_scalars(self, values: dict[str, Any], frames: int) -> None:
+        """Sends ``values`` to the logger at step ``frames``, leaving out those that are ``None`` or NaN."""
+        if self.logger is None:
+            return
+        for key, value in values.items():
+            if value is not None and not (isinstance(value, float) and math.isnan(value)):
+                self.logger.log_scalar(key, float(value), step=frames)
 
     def close(self) -> None:
         self.metrics.close()

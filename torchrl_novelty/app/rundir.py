@@ -3,7 +3,8 @@
 A run dir holds ``config.yaml`` (the resolved config), ``overrides.yaml`` (the command-line
 overrides it was started with), ``metrics.csv`` and ``timing.csv`` (a row per episode),
 ``logs/`` (the configured logger's files), ``winner.pt`` (the first winning policy),
-``last.pt`` with the ``buffer-*/`` directory it names (resumable), the cached evaluations
+``last.pt`` with the ``buffer-*/`` directory it names (resumable), with evaluation during training
+``greedy_eval.csv`` (a row per greedy evaluation) and ``best.pt`` (the best greedy policy), the cached evaluations
 ``eval.json`` / ``eval_winning.json`` (named by their checkpoint's SHA-256) and, once the run
 ends, a one-line ``summary.json``. ``.lock`` holds the dir for the process training there.
 """
@@ -30,7 +31,7 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
 
-__all__ = ["CONFIG_FILE", "EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
+__all__ = ["BEST_FILE", "CONFIG_FILE", "EVAL_FILE", "GREEDY_EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
            "RUN_DIR_FORMAT", "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
            "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_summary",
            "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "write_summary"]
@@ -48,6 +49,10 @@ LAST_FILE = "last.pt"
 WINNER_FILE = "winner.pt"
 EVAL_FILE = "eval.json"
 EVAL_WINNING_FILE = "eval_winning.json"
+#: A row per greedy evaluation during training (``eval.every``).
+GREEDY_EVAL_FILE = "greedy_eval.csv"
+#: The policy of the best greedy evaluation so far, loadable like ``winner.pt``.
+BEST_FILE = "best.pt"
 
 
 class RunDirInUse(CheckpointError):
@@ -215,16 +220,16 @@ def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> Non
 
     A continuation loses its earlier ``summary.json`` until it ends (the report would read it as
     the outcome of a running run). A fresh run in a used dir also loses the earlier run's
-    ``winner.pt``, ``last.pt`` with its buffer directories, the cached evaluations and
-    ``overrides.yaml`` (the caller writes the new run's).
+    ``winner.pt``, ``last.pt`` with its buffer directories, ``best.pt``, ``greedy_eval.csv``, the cached
+    evaluations and ``overrides.yaml`` (the caller writes the new run's).
 
     Args:
         run_dir: the run's directory.
         continuing: whether the starting run resumes the one whose ``last.pt`` is there.
     """
     run_dir = Path(run_dir)
-    names = (SUMMARY_FILE,) if continuing else (SUMMARY_FILE, WINNER_FILE, LAST_FILE, EVAL_FILE, EVAL_WINNING_FILE,
-                                                 OVERRIDES_FILE)
+    names = (SUMMARY_FILE,) if continuing else (SUMMARY_FILE, WINNER_FILE, LAST_FILE, BEST_FILE, GREEDY_EVAL_FILE,
+                                                 EVAL_FILE, EVAL_WINNING_FILE, OVERRIDES_FILE)
     for name in names:
         (run_dir / name).unlink(missing_ok=True)
     if not continuing:

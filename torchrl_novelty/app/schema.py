@@ -16,7 +16,7 @@ from typing import Any, Optional
 from omegaconf import MISSING
 
 __all__ = ["AgentConfig", "AutoEncoderConfig", "BudgetConfig", "BufferConfig", "CollectorConfig", "Config",
-           "CountsConfig", "EnvConfig", "ExplorationConfig", "LoggerConfig", "NoveltyConfig", "PerfConfig",
+           "CountsConfig", "EnvConfig", "EvalConfig", "ExplorationConfig", "LoggerConfig", "NoveltyConfig", "PerfConfig",
            "RewardConfig", "RNDConfig", "TimingConfig"]
 
 
@@ -124,6 +124,14 @@ class LoggerConfig:
 
 
 @dataclass
+class EvalConfig:
+    """Greedy evaluation during training (:mod:`torchrl_novelty.app.greedy_eval`)."""
+
+    every: Optional[int] = MISSING
+    episodes: int = MISSING
+
+
+@dataclass
 class Config:
     """The whole config of a run (``conf/config.yaml`` and its groups)."""
 
@@ -135,6 +143,7 @@ class Config:
     device: str = MISSING
     threads: int = MISSING
     resume: Optional[str] = MISSING
+    stop: str = MISSING
     budget: BudgetConfig = field(default_factory=BudgetConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)
@@ -142,3 +151,4 @@ class Config:
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     perf: PerfConfig = field(default_factory=PerfConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)

@@ -5,7 +5,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["BUDGET_STOPS", "FINISHED_STOPS", "OUTCOME_STOPS", "StopReason", "budget_left"]
+__all__ = ["BUDGET_STOPS", "FINISHED_STOPS", "GOAL_STOPS", "OUTCOME_STOPS", "STOP_RULES", "StopReason", "budget_left"]
+
+#: The config's ``stop``: ``first_win`` (the paper's: the first training episode above the threshold ends the
+#: run) or ``greedy_solved`` (the run trains on past its first win until a greedy evaluation's mean is above it).
+STOP_RULES = ("first_win", "greedy_solved")
 
 
 class StopReason:
@@ -18,16 +22,19 @@ class StopReason:
     """
 
     SOLVED = "solved"  #: an episode's extrinsic score beat the env's threshold
+    GREEDY_SOLVED = "greedy_solved"  #: ``stop=greedy_solved``: a greedy evaluation's mean beat the threshold
     MAX_EPISODES = "max_episodes"
     MAX_FRAMES = "max_frames"
     INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM; the run can resume
     NON_FINITE = "non_finite"  #: a NaN or inf in a reward, a loss or the action values
 
 
+#: Stop reasons of a run its stop rule ended: it does not continue, whatever the budget.
+GOAL_STOPS = (StopReason.SOLVED, StopReason.GREEDY_SOLVED)
 #: Stop reasons of a run its budget stopped: it can continue under a larger one.
 BUDGET_STOPS = (StopReason.MAX_EPISODES, StopReason.MAX_FRAMES)
 #: Stop reasons of a finished run (not interrupted, not broken by a NaN).
-FINISHED_STOPS = (StopReason.SOLVED, *BUDGET_STOPS)
+FINISHED_STOPS = (*GOAL_STOPS, *BUDGET_STOPS)
 #: Stop reasons of a run whose outcome is known: finished, or diverged (a NaN is a failure of the method).
 OUTCOME_STOPS = (*FINISHED_STOPS, StopReason.NON_FINITE)
 

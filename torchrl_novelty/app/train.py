@@ -2,9 +2,11 @@
 
 One loop, top to bottom: collect a frame, store it, sample a batch, train the
 detector, train the Q-network, soft-update the target, anneal the temperature,
+every ``eval.every`` frames evaluate the greedy policy on an env of its own,
 and at each episode end log it and apply the stop rule (Kubovčik et al.,
 Sensors 2023: up to 2000 episodes; success at the first training episode whose
-extrinsic return is above the threshold, whose policy is saved as the winner).
+extrinsic return is above the threshold, whose policy is saved as the winner;
+``stop=greedy_solved`` trains on until a greedy evaluation's mean is above it).
 """
 
 from __future__ import annotations
@@ -27,11 +29,13 @@ from tqdm.auto import tqdm
 
 from torchrl_novelty.app.builders import Components, build, components_state, load_components_state
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
-from torchrl_novelty.app.rundir import (RUN_DIR_FORMAT, buffer_dir, continuation_problem, discard_earlier_outputs, read_summary,
-                                        run_dir_lock, save_overrides, save_resumable, write_summary)
+from torchrl_novelty.app.greedy_eval import GreedyEvaluator, greedy_summary
+from torchrl_novelty.app.rundir import (RUN_DIR_FORMAT, WINNER_FILE, buffer_dir, continuation_problem,
+                                        discard_earlier_outputs, read_summary, run_dir_lock, save_overrides,
+                                        save_resumable, write_summary)
 from torchrl_novelty.app.overrides import resume_override
 from torchrl_novelty.app.config import ConfigError, validate
-from torchrl_novelty.app.stops import FINISHED_STOPS, StopReason, budget_left
+from torchrl_novelty.app.stops import FINISHED_STOPS, GOAL_STOPS, StopReason, budget_left
 from torchrl_novelty.app.envs import env_threshold
 from torchrl_novelty.app.episodes import check_one_write_per_frame, episode_observations, winning_and_other_states
 from torchrl_novelty.app.metrics import MetricsWriter, cpu_model
@@ -143,6 +147,8 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
     saved = OmegaConf.create(checkpoint["config"])
     saved.resume = None
+    if "eval" not in saved:  # a run started before evaluation during training: it goes on without
+        saved.eval, saved.stop = {"every": None, "episodes": 10}, "first_win"
     for key, value in budget.items():
         if key not in saved.budget:
             raise ConfigError(f"resume: unknown budget key {key!r}; valid: {', '.join(saved.budget)}")
@@ -156,7 +162,8 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
 
     ``run_dir`` receives ``config.yaml``, ``metrics.csv``, ``timing.csv``,
     ``winner.pt`` (when solved), ``last.pt`` (resumable) with ``buffer-*/`` (unless
-    solved), logger files under ``logs/`` and a one-line ``summary.json``. With
+    its stop rule ended it), with ``eval.every`` set ``greedy_eval.csv`` and ``best.pt``,
+    logger files under ``logs/`` and a one-line ``summary.json``. With
     ``cfg.resume=<run dir>`` the run continues there from its ``last.pt``, with the
     config it was started with; ``cfg.resume=auto`` does so from ``run_dir`` itself
     when it holds a ``last.pt`` (a requeued or re-launched job) and starts afresh otherwise.
@@ -207,15 +214,18 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
         raise NonFiniteError(f"{run_dir} diverged at frame {progress.frames} (stop_reason non_finite); there is "
                              "nothing to resume: train it again in a new run dir")
     if progress.stop_reason in FINISHED_STOPS:
-        if progress.stop_reason == StopReason.SOLVED or not budget_left(cfg.budget, progress.episode, progress.frames):
+        if progress.stop_reason in GOAL_STOPS or not budget_left(cfg.budget, progress.episode, progress.frames):
             log.info("run in %s already finished (%s); nothing to resume", run_dir, progress.stop_reason)
             summary = read_summary(run_dir)
             if summary is not None:
                 return summary
             # a continuation that died (SIGKILL, a second Ctrl-C) had removed it; last.pt still holds the outcome
-            winner = run_dir / "winner.pt"
-            score = load_checkpoint(winner)["score"] if progress.stop_reason == StopReason.SOLVED else None
-            return _write_summary(run_dir, cfg, env_threshold(cfg.env.id, cfg.env.threshold), progress, score)
+            if progress.stop_reason == StopReason.SOLVED and progress.first_win_frames is None:  # an older last.pt
+                winner = load_checkpoint(run_dir / WINNER_FILE)
+                progress.first_win_episode, progress.first_win_frames = winner["episode"], winner["frames"]
+                progress.winning_score = winner["score"]
+            return _write_summary(run_dir, cfg, env_threshold(cfg.env.id, cfg.env.threshold), progress,
+                                  checkpoint.get("evaluation"))
         problem = continuation_problem(run_dir, checkpoint)
         if problem:
             raise ConfigError(f"resume: {run_dir} {problem}")
@@ -261,6 +271,8 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
     metrics = MetricsWriter(run_dir, cfg.logger.backend, f"{cfg.env.name}_{cfg.reward.mode}",
                             resume_episode=progress.episode if checkpoint else None,
                             resume_frames=progress.frames if checkpoint else None)
+    evaluator = GreedyEvaluator(run_dir, cfg, parts.actor, parts.novelty, parts.threshold, config_yaml, metrics,
+                                state=checkpoint.get("evaluation") if checkpoint else None, frames=progress.frames)
     updates_per_batch = cfg.collector.updates_per_batch
     if updates_per_batch is None:
         updates_per_batch = cfg.collector.frames_per_batch
@@ -269,7 +281,6 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
     checkpoint_every = cfg.logger.checkpoint_every
     settings = _UpdateSettings.from_config(cfg)
     episode_losses: dict[str, list[float]] = {"loss_dqn": [], "loss_novelty": []}
-    winning_score = None
     stored_keys = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated")]
     if parts.novelty is not None and cfg.timing.name == "stored":
         stored_keys.append(("next", "intrinsic_reward"))
@@ -279,7 +290,7 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
         progress.wall_time = wall_before + time.perf_counter() - start
         save_resumable(run_dir, {
             "kind": "training", "config": config_yaml, "progress": asdict(progress),
-            "state": components_state(parts),
+            "state": components_state(parts), "evaluation": evaluator.state_dict(),
             "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
         }, parts.buffer if with_buffer else None)
 
@@ -302,6 +313,9 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                         for key, value in _update(parts, settings, progress).items():
                             episode_losses[key].append(value)
 
+                # Evaluate the greedy policy on its own env (every eval.every frames; training is left as it was).
+                evaluator.maybe_evaluate(progress.frames, progress.episode)
+
                 # Log each finished episode and apply the stop rule.
                 for row in _finished_episodes(parts, batch, frames_before):
                     progress.episode += 1
@@ -321,16 +335,19 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                     bar.set_postfix({"frames": row["frames"], "score": row["score"],
                                      "intrinsic": row["intrinsic_score"], "T": round(row["temperature"], 4),
                                      "fps": round(row["fps"])})
-                    if row["score"] > parts.threshold:
-                        progress.stop_reason, winning_score = StopReason.SOLVED, row["score"]
-                        save_checkpoint(run_dir / "winner.pt", {
+                    if row["score"] > parts.threshold and progress.first_win_frames is None:
+                        progress.first_win_episode, progress.first_win_frames = progress.episode, row["frames"]
+                        progress.winning_score = row["score"]
+                        save_checkpoint(run_dir / WINNER_FILE, {
                             "kind": "policy", "config": config_yaml, "episode": progress.episode,
                             "frames": row["frames"], "score": row["score"],
                             "actor": parts.actor.state_dict(),
                             "novelty": parts.novelty.state_dict() if parts.novelty else None,
                             "states": winning_and_other_states(parts.buffer, row["frames"], row["length"], cfg.seed),
                         })
-                        break
+                        if cfg.stop == "first_win":
+                            progress.stop_reason = StopReason.SOLVED
+                            break
                     if progress.episode >= max_episodes:
                         progress.stop_reason = StopReason.MAX_EPISODES
                         break
@@ -339,6 +356,8 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                         break
                     if checkpoint_every and progress.episode % checkpoint_every == 0:
                         save_last()
+                if progress.stop_reason is None and cfg.stop == "greedy_solved" and evaluator.solved_frames is not None:
+                    progress.stop_reason = StopReason.GREEDY_SOLVED
                 if progress.stop_reason is None and progress.frames >= max_frames:
                     progress.stop_reason = StopReason.MAX_FRAMES
                 if progress.stop_reason is not None:
@@ -349,31 +368,35 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
                 f"non-finite action values at frame {progress.frames} (after update {progress.updates})")
             progress.stop_reason = StopReason.NON_FINITE
             save_last()
-            _write_summary(run_dir, cfg, parts.threshold, progress, winning_score)
+            _write_summary(run_dir, cfg, parts.threshold, progress, evaluator.state_dict())
             raise NonFiniteError(f"{what}; checkpoint saved to {run_dir / 'last.pt'}") from None
         finally:
             bar.close()
             collector.shutdown()
+            evaluator.close()
             metrics.close()
 
-        save_last(with_buffer=progress.stop_reason != StopReason.SOLVED)  # a run stopped by its budget can continue
+        save_last(with_buffer=progress.stop_reason not in GOAL_STOPS)  # a run stopped by its budget can continue
         if progress.stop_reason == StopReason.INTERRUPTED:
             log.warning("interrupted: resume with `python run.py %s`", resume_override(run_dir))
-        return _write_summary(run_dir, cfg, parts.threshold, progress, winning_score)
+        return _write_summary(run_dir, cfg, parts.threshold, progress, evaluator.state_dict())
 
 
 def _write_summary(
-    run_dir: Path, cfg: DictConfig, threshold: float, progress: Progress, winning_score: float | None
+    run_dir: Path, cfg: DictConfig, threshold: float, progress: Progress, evaluation: dict[str, Any] | None
 ) -> dict[str, Any]:
-    solved = progress.stop_reason == StopReason.SOLVED
     summary = {
-        "solved": solved,
+        # the paper's success: a first win within the budget (stop=greedy_solved trains on past it)
+        "solved": progress.first_win_frames is not None,
         "stop_reason": progress.stop_reason,
         "episodes": progress.episode,
         # frames to solve: the winning episode's last frame, not the end of the batch it came in
-        "frames": progress.episode_end_frame if solved else progress.frames,
+        "frames": progress.episode_end_frame if progress.stop_reason == StopReason.SOLVED else progress.frames,
         "updates": progress.updates,
-        "winning_score": winning_score,
+        "winning_score": progress.winning_score,
+        "first_win_episode": progress.first_win_episode,
+        "first_win_frames": progress.first_win_frames,
+        **greedy_summary(evaluation),
         "threshold": threshold,
         "wall_time": progress.wall_time,
         "machine": cpu_model(),

@@ -1,0 +1,136 @@
+import json
+import random
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from conftest import TINY, make_config
+from torchrl_novelty.app.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_novelty.app.evaluate import evaluate
+from torchrl_novelty.app.greedy_eval import COLUMNS, TRAINING_EVAL_SEED_OFFSET, rng_untouched
+from torchrl_novelty.app.metrics import read_metrics
+from torchrl_novelty.app.rundir import BEST_FILE, GREEDY_EVAL_FILE, buffer_dirs
+from torchrl_novelty.app.train import train
+
+EVAL = ("eval.every=30", "eval.episodes=2")
+
+
+def _cartpole(*overrides):
+    return make_config("env=cartpole", *TINY, "logger.backend=none", *overrides)
+
+
+def _files(run_dir):
+    return {path.name for path in run_dir.iterdir() if not path.name.startswith("buffer-")}
+
+
+def test_evaluation_changes_nothing_of_the_training(tmp_path):
+    on = train(_cartpole("budget.max_episodes=6", *EVAL), tmp_path / "on")
+    off = train(_cartpole("budget.max_episodes=6", "eval.every=null"), tmp_path / "off")
+    assert on["greedy_evaluations"] >= 3 and off["greedy_evaluations"] == 0
+    assert (tmp_path / "on" / "metrics.csv").read_text() == (tmp_path / "off" / "metrics.csv").read_text()
+    assert _files(tmp_path / "on") - _files(tmp_path / "off") == {GREEDY_EVAL_FILE, BEST_FILE}
+    last_on, last_off = (load_checkpoint(tmp_path / name / "last.pt") for name in ("on", "off"))
+    assert torch.equal(last_on["rng"]["torch"], last_off["rng"]["torch"])
+    assert last_on["rng"]["python"] == last_off["rng"]["python"]
+    assert {k: v for k, v in on.items() if "greedy" in k} != {k: v for k, v in off.items() if "greedy" in k}
+    assert off["greedy_solved"] is None and off["best_greedy_mean"] is None
+
+
+def test_an_evaluation_leaves_torch_random_and_numpy_where_they_were():
+    torch.manual_seed(1), random.seed(1), np.random.seed(1)
+    expected = torch.rand(2), random.random(), np.random.rand()
+    torch.manual_seed(1), random.seed(1), np.random.seed(1)
+    with rng_untouched():
+        torch.rand(5), random.random(), np.random.rand(5)
+    got = torch.rand(2), random.random(), np.random.rand()
+    assert torch.equal(got[0], expected[0]) and got[1:] == expected[1:]
+
+
+def test_a_row_per_evaluation_and_best_pt_plays_back_its_mean(tmp_path):
+    summary = train(_cartpole("budget.max_episodes=6", *EVAL), tmp_path)
+    rows = read_metrics(tmp_path / GREEDY_EVAL_FILE)
+    assert list(rows[0]) == list(COLUMNS) and len(rows) == summary["greedy_evaluations"]
+    assert [int(r["frames"]) for r in rows] == list(range(30, summary["frames"] + 1, 30))
+    means = [float(r["mean"]) for r in rows]
+    assert [float(r["best_mean"]) for r in rows] == [max(means[:i + 1]) for i in range(len(means))]
+    assert summary["best_greedy_mean"] == max(means)
+    best = load_checkpoint(tmp_path / BEST_FILE)
+    assert best["kind"] == "policy" and best["frames"] == summary["best_greedy_frames"]
+    # loadable like winner.pt; its own evaluation episodes give back the mean it was kept for
+    replay = evaluate(tmp_path / BEST_FILE, episodes=2, seed=TRAINING_EVAL_SEED_OFFSET)
+    assert replay["mean"] == summary["best_greedy_mean"]
+    assert evaluate(tmp_path / BEST_FILE, episodes=2)["episodes"] == 2  # held-out episodes by default
+
+
+def test_a_killed_run_with_evaluation_resumes_as_if_never_stopped(tmp_path, monkeypatch):
+    import torchrl_novelty.app.train as train_module
+
+    cfg = _cartpole("budget.max_episodes=8", "logger.checkpoint_every=3", "eval.every=20", "eval.episodes=2")
+    whole = train(cfg, tmp_path / "whole")
+    finished_episodes, seen = train_module._finished_episodes, []
+
+    def killed_in_episode_5(*args):
+        rows = finished_episodes(*args)
+        seen.extend(rows)
+        if len(seen) >= 5:
+            raise KeyboardInterrupt("SIGKILL after the checkpoint of episode 3")
+        return rows
+
+    monkeypatch.setattr(train_module, "_finished_episodes", killed_in_episode_5)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "cut")
+    monkeypatch.undo()
+    cut = tmp_path / "cut"
+    checkpoint_frames = load_checkpoint(cut / "last.pt")["progress"]["frames"]
+    assert int(read_metrics(cut / GREEDY_EVAL_FILE)[-1]["frames"]) > checkpoint_frames  # rows the resume must drop
+    best = load_checkpoint(cut / BEST_FILE)
+    save_checkpoint(cut / BEST_FILE, {**best, "frames": 10**9})  # as a best.pt kept after the checkpoint
+    resumed = train(make_config("env=cartpole", *TINY, f"resume={cut}"), tmp_path / "ignored")
+    for name in ("metrics.csv", GREEDY_EVAL_FILE):
+        assert (cut / name).read_text() == (tmp_path / "whole" / name).read_text()
+    deterministic = {k: v for k, v in whole.items() if k not in ("wall_time", "eval_wall_time", "provenance")}
+    assert {k: v for k, v in resumed.items() if k in deterministic} == deterministic
+    best, best_whole = load_checkpoint(cut / BEST_FILE), load_checkpoint(tmp_path / "whole" / BEST_FILE)
+    assert best["frames"] == best_whole["frames"] == whole["best_greedy_frames"]
+    assert all(torch.equal(best["actor"][k], best_whole["actor"][k]) for k in best_whole["actor"])
+
+
+def test_greedy_solved_trains_past_the_first_win_until_a_greedy_mean_is_above_the_threshold(tmp_path):
+    # an untrained greedy CartPole policy lasts about 9 steps: above 8, at the first evaluation (frame 60)
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=8", *TINY, "eval.every=60",
+                      "eval.episodes=2", "stop=greedy_solved")
+    summary = train(cfg, tmp_path)
+    assert summary["stop_reason"] == "greedy_solved" and summary["solved"] and summary["greedy_solved"]
+    assert summary["first_win_frames"] < summary["greedy_solved_frames"] == summary["frames"] == 60
+    winner = load_checkpoint(tmp_path / "winner.pt")  # the paper's winner, kept as it would have ended the run
+    assert (summary["first_win_episode"], summary["first_win_frames"]) == (winner["episode"], winner["frames"])
+    assert summary["winning_score"] == winner["score"] > 8
+    assert (tmp_path / BEST_FILE).is_file() and buffer_dirs(tmp_path) == []  # it does not continue
+    again = train(make_config("env=gym", "env.id=CartPole-v1", "env.threshold=8", *TINY, f"resume={tmp_path}"),
+                  tmp_path, budget={"max_episodes": 3000})
+    assert again == summary
+
+
+def test_the_papers_stop_rule_ends_at_the_first_win_and_records_both_outcomes(tmp_path):
+    cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=8", *TINY, "eval.every=1", "eval.episodes=2")
+    summary = train(cfg, tmp_path)
+    assert summary["stop_reason"] == "solved" and summary["frames"] == summary["first_win_frames"]
+    assert summary["episodes"] == summary["first_win_episode"]
+    assert summary["greedy_solved"] and summary["greedy_solved_frames"] <= summary["frames"]
+
+
+def test_a_run_started_before_evaluation_existed_resumes_without_it(tmp_path):
+    train(_cartpole("budget.max_episodes=1", "eval.every=null"), tmp_path)
+    last = load_checkpoint(tmp_path / "last.pt")
+    config = OmegaConf.create(last["config"])
+    del config["eval"], config["stop"]
+    last["config"] = OmegaConf.to_yaml(config)
+    del last["evaluation"]
+    for key in ("first_win_episode", "first_win_frames", "winning_score"):
+        del last["progress"][key]
+    save_checkpoint(tmp_path / "last.pt", last)
+    summary = train(_cartpole(f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2})
+    assert summary["episodes"] == 2 and summary["greedy_solved"] is None and summary["greedy_evaluations"] == 0
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
