@@ -24,8 +24,8 @@ def test_ci_runs_the_readme_test_command():
     assert test_command in ci
 
 
-def _table_rows(text: str, heading: str) -> list[list[str]]:
-    """The cells of the first markdown table under ``heading``, header and rule left out."""
+def _table_rows(text: str, heading: str, header: bool = False) -> list[list[str]]:
+    """The cells of the first markdown table under ``heading``, the rule left out, the header too unless asked."""
     section = text.split(heading, 1)[1]
     rows = []
     for line in section.splitlines():
@@ -33,16 +33,17 @@ def _table_rows(text: str, heading: str) -> list[list[str]]:
             rows.append([cell.strip() for cell in line.strip("|").split("|")])
         elif rows:
             break
-    return rows[2:]
+    return rows[:1] + rows[2:] if header else rows[2:]
 
 
 def test_readme_cells_match_paper_tables():
     readme = (ROOT / "README.md").read_text().replace("−", "-")
     tables = (ROOT / "benchmarks" / "results" / "paper_tables.md").read_text()
+    columns, *cells = _table_rows(tables, "# Reproduction", header=True)
     measured = {
-        (env.split("-v")[0], timing): (success, paper, score)
-        for env, reward, timing, overrides, _, success, paper, score, *_ in _table_rows(tables, "# Reproduction")
-        if reward == "intrinsic" and overrides == "–"
+        (row["env"].split("-v")[0], row["timing"]): (row["success (ours)"], row["success (paper)"], row["score (ours)"])
+        for row in (dict(zip(columns, cell)) for cell in cells)
+        if row["reward"] == "intrinsic" and row["other overrides"] == "–"
     }
     rows = _table_rows(readme, "## Table 3/4: ours beside the paper")
     assert len(rows) == 7

@@ -106,7 +106,7 @@ def test_runs_still_going_at_another_threshold_are_not_compared_either(tmp_path)
 
 def test_the_papers_numbers_stand_beside_the_autoencoder_only(tmp_path):
     write_run(tmp_path, "rnd", {"novelty": {"name": "rnd"}}, run_summary(True, 10, 100, -100.0))
-    assert "| 1/1 = 100% [21, 100] | – | -100.00 ± 0.00 | – |" in _row(write_report([tmp_path], None))
+    assert "| 1/1 = 100% [21, 100] | – | – | -100.00 ± 0.00 | – |" in _row(write_report([tmp_path], None))
 
 
 def test_episodes_and_frames_to_solve_keep_their_quartiles_exact(tmp_path):
@@ -128,3 +128,26 @@ def test_report_splits_training_speed_by_machine(tmp_path):
     assert "| CPU A (2 cores) | MountainCar-v0 | 1 | 100 |" in text  # the interrupted run is left out
     assert "| CPU B (2 cores) | MountainCar-v0 | 2 | 38 [31, 44] |" in text  # 1000/40 and 1000/20 frames/s
     assert "| not recorded | MountainCar-v0 | 1 | 50 |" in text
+
+
+def test_greedy_solved_stands_beside_success_with_its_interval_and_frames(tmp_path):
+    def summary(first_win, greedy_frames, frames):
+        return {**run_summary(first_win is not None, 40, frames, -100.0 if first_win else None,
+                              stop="greedy_solved" if greedy_frames else "max_episodes"),
+                "first_win_episode": first_win and first_win // 100, "first_win_frames": first_win,
+                "greedy_solved": greedy_frames is not None, "greedy_solved_frames": greedy_frames}
+
+    write_run(tmp_path, "a", {"seed": 0}, summary(1000, 3000, 3000))
+    write_run(tmp_path, "b", {"seed": 1}, summary(2000, 5000, 5000))
+    write_run(tmp_path, "c", {"seed": 2}, summary(3000, None, 8000))  # its budget ran out past its first win
+    write_run(tmp_path, "d", {"seed": 3}, run_summary(True, 10, 900, -100.0))  # no evaluation during training
+    row = _row(write_report([tmp_path], None))
+    low, high = wilson_interval(2, 3)
+    assert f"| 4/4 = 100% [51, 100] | 98% (matched) | 2/3 = 67% [{100 * low:.0f}, {100 * high:.0f}] |" in row
+    # episodes and frames to the first win, whatever the run went on to
+    assert "| 15 [10, 22.5] | 1500 [975, 2250] | 4000 [3500, 4500] |" in row
+
+
+def test_runs_without_evaluation_during_training_show_no_greedy_solved_share(tmp_path):
+    write_run(tmp_path, "a", {"seed": 0}, run_summary(True, 100, 10_000, -100.0))
+    assert "| 1/1 = 100% [21, 100] | 98% (matched) | – |" in _row(write_report([tmp_path], None))

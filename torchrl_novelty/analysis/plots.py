@@ -148,7 +148,8 @@ def plot_learning_curves(groups: dict[str, list[Path]], title: str, out: str | P
     for label, run_dirs in sorted(groups.items()):
         summaries = [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs]
         end = max(s["frames"] for s in summaries)
-        solved_at = np.sort([s["frames"] for s in summaries if s["solved"]])
+        # the first win's frames (a stop=greedy_solved run trains on past it; older summaries stop there)
+        solved_at = np.sort([s.get("first_win_frames") or s["frames"] for s in summaries if s["solved"]])
         frames = np.concatenate([[0], solved_at, [end]])
         share = np.concatenate([[0], np.arange(1, len(solved_at) + 1), [len(solved_at)]]) / len(summaries)
         (line,) = solved_ax.step(frames, share, where="post", label=f"{label} (n={len(summaries)})")

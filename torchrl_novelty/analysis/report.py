@@ -3,7 +3,9 @@
 Runs are read and grouped by :mod:`torchrl_novelty.analysis.runs` (env, reward, timing and any
 other command-line override whose value differs between runs; a run stopped by its frame
 cap counts as not solved, and the budget is a column). A group's row gives the success
-rate with a 95% Wilson interval, episodes and frames to solve (median and IQR), the
+rate with a 95% Wilson interval, beside it the share of runs whose greedy evaluation during
+training went above the threshold (greedy-solved, likewise), episodes and frames to solve and
+frames to greedy-solved (median and IQR), the
 winning score (mean ± std over solved runs, as the paper reports it), the wall time, and
 optionally a greedy evaluation of every winner; a second table gives the training speed
 per machine (``summary.json``'s ``machine``). Runs without a ``summary.json`` are listed
@@ -95,6 +97,21 @@ def _threshold(record: RunRecord, default: float) -> float:
     return default if configured is None else configured
 
 
+def _first_win(summary: dict, key: str) -> int:
+    """The first win's ``"episodes"`` or ``"frames"``; a summary from before ``stop=greedy_solved`` has them at
+    the top (its run stopped there)."""
+    first = summary.get({"episodes": "first_win_episode", "frames": "first_win_frames"}[key])
+    return summary[key] if first is None else first
+
+
+def _rate(successes: int, n: int) -> str:
+    """``k/n = p% [low, high]``, the 95% Wilson interval; ``–`` without runs."""
+    if not n:
+        return "–"
+    low, high = wilson_interval(successes, n)
+    return f"{successes}/{n} = {100 * successes / n:.0f}% [{100 * low:.0f}, {100 * high:.0f}]"
+
+
 def _versus(paper_rate: int, low: float, high: float) -> str:
     """How the paper's success rate sits against our 95% interval: we beat it, match it or fall short."""
     if paper_rate < 100 * low:
@@ -108,8 +125,10 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
     low, high = wilson_interval(len(solved), len(finished))
-    rate = f"{len(solved)}/{len(finished)} = {100 * len(solved) / len(finished):.0f}% [{100 * low:.0f}, {100 * high:.0f}]" \
-        if finished else "–"
+    rate = _rate(len(solved), len(finished))
+    # runs that evaluated greedily during training (eval.every); the others have no greedy_solved to count
+    evaluated = [r for r in finished if r.summary.get("greedy_solved") is not None]
+    greedy_solved = [r for r in evaluated if r.summary["greedy_solved"]]
     evaluations = [e for e in (cached_evaluation(r.path, episodes) for r in solved) if e is not None]
     greedy = "–"
     if evaluations:
@@ -127,9 +146,11 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", budget_text(runs), rate, paper_rate,
+        _rate(len(greedy_solved), len(evaluated)),
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
-        _median_iqr([r.summary["episodes"] for r in solved], exact=True),
-        _median_iqr([r.summary["frames"] for r in solved]),
+        _median_iqr([_first_win(r.summary, "episodes") for r in solved], exact=True),
+        _median_iqr([_first_win(r.summary, "frames") for r in solved]),
+        _median_iqr([r.summary["greedy_solved_frames"] for r in greedy_solved]),
         _median_iqr([r.summary["wall_time"] for r in finished]),
         greedy + " |",
     ])
@@ -204,15 +225,18 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "seconds: median [IQR]; greedy: each winner played greedily (mean ± std of the per-winner",
         "averages) and how many winners average above the threshold. Beside the paper's rate: beaten",
         "(below our interval), matched (inside it) or short (above it); not compared where the runs",
-        "stopped at another threshold than the paper's.",
+        "stopped at another threshold than the paper's. Greedy solved: of the runs that evaluated the greedy",
+        "policy during training (`eval.every`; – for runs without), those with an evaluation whose mean was",
+        "above the threshold (95% Wilson interval), and the frames to that evaluation (median [IQR]).",
         "",
         f"Regenerate: `python -m torchrl_novelty.analysis.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
         f"{f' --curves {_shown(curves)}' if curves is not None else ''}`",
         "",
-        "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | score (ours) "
-        "| score (paper) | episodes to solve | frames to solve | wall s per run | greedy eval of winners |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | greedy solved (ours) "
+        "| score (ours) | score (paper) | episodes to solve | frames to solve | frames to greedy solved "
+        "| wall s per run | greedy eval of winners |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (env, reward, timing, extra), runs in sorted(groups.items()):
         lines.append(_group_row(env, reward, timing, extra, runs, evaluate_episodes))
