@@ -30,6 +30,7 @@ def _measure(env: str, episodes: int, repeats: int) -> dict:
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
         cfg = compose(config_name="config", overrides=[f"env={ENVS[env]}", f"eval.episodes={episodes}",
                                                        "eval.every=1", "logger.progress=false"])
+    torch.manual_seed(cfg.seed)  # the untrained policy, hence its episodes' lengths, of the run's seed
     parts = build(cfg)
     run_dir = Path(tempfile.mkdtemp())
     metrics = MetricsWriter(run_dir, "none", "eval_cost")
