@@ -25,7 +25,16 @@ def _files(run_dir):
     return {path.name for path in run_dir.iterdir() if not path.name.startswith("buffer-")}
 
 
-def test_evaluation_changes_nothing_of_the_training(tmp_path):
+def test_evaluation_changes_nothing_of_the_training(tmp_path, monkeypatch):
+    import torchrl_novelty.app.greedy_eval as greedy_eval_module
+
+    play = greedy_eval_module.greedy_returns
+
+    def drawing(*args):  # an evaluation that draws from every generator the training draws from
+        torch.rand(1), random.random(), np.random.rand()
+        return play(*args)
+
+    monkeypatch.setattr(greedy_eval_module, "greedy_returns", drawing)
     on = train(_cartpole("budget.max_episodes=6", *EVAL), tmp_path / "on")
     off = train(_cartpole("budget.max_episodes=6", "eval.every=null"), tmp_path / "off")
     assert on["greedy_evaluations"] >= 3 and off["greedy_evaluations"] == 0

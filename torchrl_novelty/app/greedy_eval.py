@@ -1,4 +1,4 @@
-"""Greedy evaluation during training: every ``eval.every`` frames, ``eval.episodes`` greedy episodes on an env of its own.
+"""Greedy evaluation during training: ``eval.episodes`` episodes every ``eval.every`` frames, on an env of its own.
 
 The policy is the training actor without exploration (``ExplorationType.DETERMINISTIC``), played on an
 env built for each evaluation and seeded from the run's seed plus :data:`TRAINING_EVAL_SEED_OFFSET`:
