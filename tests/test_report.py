@@ -124,8 +124,9 @@ def test_report_splits_training_speed_by_machine(tmp_path):
     write_run(tmp_path, "c", {"seed": 2}, {**slow, "wall_time": 20.0})
     write_run(tmp_path, "d", {"seed": 3}, run_summary(True, 10, 500, -80.0))  # written before `machine`
     write_run(tmp_path, "e", {"seed": 4}, {**fast, "stop_reason": "interrupted"})
+    write_run(tmp_path, "f", {"seed": 5}, {**fast, "wall_time": 30.0, "eval_wall_time": 20.0})  # 10 s of training
     text = write_report([tmp_path], None)
-    assert "| CPU A (2 cores) | MountainCar-v0 | 1 | 100 |" in text  # the interrupted run is left out
+    assert "| CPU A (2 cores) | MountainCar-v0 | 2 | 100 [100, 100] |" in text  # the interrupted run is left out
     assert "| CPU B (2 cores) | MountainCar-v0 | 2 | 38 [31, 44] |" in text  # 1000/40 and 1000/20 frames/s
     assert "| not recorded | MountainCar-v0 | 1 | 50 |" in text
 

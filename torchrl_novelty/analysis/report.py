@@ -161,11 +161,12 @@ def _speed_by_machine(records: list[RunRecord]) -> list[str]:
     column pools whatever machines a group's runs ran on)."""
     speeds: dict[tuple[str, str], list[float]] = defaultdict(list)
     for record in records:
-        if record.finished and record.summary["wall_time"] > 0:
+        training = record.summary["wall_time"] - record.summary.get("eval_wall_time", 0.0) if record.summary else 0
+        if record.finished and training > 0:  # the seconds spent in greedy evaluations are not training's
             machine = record.summary.get("machine", "not recorded")
-            speeds[machine, record.env].append(record.summary["frames"] / record.summary["wall_time"])
-    lines = ["Training speed (frames per wall second, all configs pooled: median [IQR]; runs written",
-             "before `summary.json` named its machine show as not recorded):", "",
+            speeds[machine, record.env].append(record.summary["frames"] / training)
+    lines = ["Training speed (frames per wall second, greedy evaluations during training left out, all configs",
+             "pooled: median [IQR]; runs written before `summary.json` named its machine show as not recorded):", "",
              "| machine | env | runs | frames/s |", "|---|---|---|---|"]
     for (machine, env), values in sorted(speeds.items()):
         lines.append(f"| {machine} | {env} | {len(values)} | {_median_iqr(values)} |")
