@@ -40,7 +40,7 @@ def _agent(seed: int) -> nn.ModuleDict:
 
 def _losses(agent: nn.ModuleDict, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
     """The detector's MSE and a one-step TD loss on its novelty reward, as the update timing trains them."""
-    reward = agent["detector"].novelty(next_obs).detach().clamp(0, 6)
+    reward = agent["detector"].novelty(next_obs).detach().clamp(0, 6).squeeze(-1)  # (batch, 1) -> (batch,)
     with torch.no_grad():
         target = reward + 0.99 * agent["target"](next_obs).max(-1).values
     q = agent["q"](obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)
