@@ -1,10 +1,8 @@
-import json
 import random
 
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from conftest import TINY, make_config
 from torchrl_novelty.app.checkpoint import load_checkpoint, save_checkpoint
@@ -128,18 +126,3 @@ def test_the_papers_stop_rule_ends_at_the_first_win_and_records_both_outcomes(tm
     assert summary["stop_reason"] == "solved" and summary["frames"] == summary["first_win_frames"]
     assert summary["episodes"] == summary["first_win_episode"]
     assert summary["greedy_solved"] and summary["greedy_solved_frames"] <= summary["frames"]
-
-
-def test_a_run_started_before_evaluation_existed_resumes_without_it(tmp_path):
-    train(_cartpole("budget.max_episodes=1", "eval.every=null"), tmp_path)
-    last = load_checkpoint(tmp_path / "last.pt")
-    config = OmegaConf.create(last["config"])
-    del config["eval"], config["stop"]
-    last["config"] = OmegaConf.to_yaml(config)
-    del last["evaluation"]
-    for key in ("first_win_episode", "first_win_frames", "winning_score"):
-        del last["progress"][key]
-    save_checkpoint(tmp_path / "last.pt", last)
-    summary = train(_cartpole(f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2})
-    assert summary["episodes"] == 2 and summary["greedy_solved"] is None and summary["greedy_evaluations"] == 0
-    assert json.loads((tmp_path / "summary.json").read_text()) == summary

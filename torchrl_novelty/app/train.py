@@ -147,8 +147,6 @@ def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfi
         raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
     saved = OmegaConf.create(checkpoint["config"])
     saved.resume = None
-    if "eval" not in saved:  # a run started before evaluation during training: it goes on without
-        saved.eval, saved.stop = {"every": None, "episodes": 10}, "first_win"
     for key, value in budget.items():
         if key not in saved.budget:
             raise ConfigError(f"resume: unknown budget key {key!r}; valid: {', '.join(saved.budget)}")
@@ -220,10 +218,6 @@ def _train(cfg: DictConfig, run_dir: Path, checkpoint: dict | None, stop: StopRe
             if summary is not None:
                 return summary
             # a continuation that died (SIGKILL, a second Ctrl-C) had removed it; last.pt still holds the outcome
-            if progress.stop_reason == StopReason.SOLVED and progress.first_win_frames is None:  # an older last.pt
-                winner = load_checkpoint(run_dir / WINNER_FILE)
-                progress.first_win_episode, progress.first_win_frames = winner["episode"], winner["frames"]
-                progress.winning_score = winner["score"]
             return _write_summary(run_dir, cfg, env_threshold(cfg.env.id, cfg.env.threshold), progress,
                                   checkpoint.get("evaluation"))
         problem = continuation_problem(run_dir, checkpoint)
