@@ -131,7 +131,7 @@ def main(cfg: DictConfig) -> float:
     if summary is None:
         sys.exit(1)
     log.info("%s", summary)
-    return -float(summary["episodes"] if summary["solved"] else cfg.budget.max_episodes + 1)
+    return -float(summary["first_win_episode"] if summary["solved"] else cfg.budget.max_episodes + 1)
 
 
 if __name__ == "__main__":
