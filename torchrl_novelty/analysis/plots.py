@@ -13,7 +13,7 @@
 ``--prefix NAME`` names the files ``NAME_scores.png`` and ``NAME_latent.png``, so one
 directory can hold the figures of one run per env.
 
-Needs the ``[plots]`` extra (matplotlib, scikit-learn).
+Needs the ``[analysis]`` extra (matplotlib, scikit-learn).
 """
 
 from __future__ import annotations

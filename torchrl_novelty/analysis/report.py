@@ -10,7 +10,7 @@ winning score (mean ± std over solved runs, as the paper reports it), the wall 
 optionally a greedy evaluation of every winner; a second table gives the training speed
 per machine (``summary.json``'s ``machine``). Runs without a ``summary.json`` are listed
 as running or died; the report works on partial sweeps. ``--curves DIR`` also draws each
-env's learning curves (needs the ``[plots]`` extra).
+env's learning curves (needs the ``[analysis]`` extra).
 """
 
 from __future__ import annotations
@@ -262,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or directories holding them (a multirun dir)")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")
-    parser.add_argument("--curves", type=Path, default=None, help="directory for learning-curve PNGs ([plots])")
+    parser.add_argument("--curves", type=Path, default=None, help="directory for learning-curve PNGs ([analysis] extra)")
     parser.add_argument("--title", default=TITLE, help="the report's heading")
     args = parser.parse_args(argv)
     missing = [d for d in args.dirs if not d.is_dir()]
