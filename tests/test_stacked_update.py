@@ -1,6 +1,6 @@
 import torch
 
-from benchmarks.tools.stacked_update import Stack, _batch, bitwise_independent
+from benchmarks.tools.stacked_update import Stack, _batch, batched_layers_independent, bitwise_independent
 
 
 def test_a_stack_trains_each_seed_as_that_seed_alone_up_to_rounding():
@@ -18,3 +18,9 @@ def test_a_stack_trains_each_seed_as_that_seed_alone_up_to_rounding():
 
 def test_the_bitwise_check_reads_a_stack_of_one_as_itself():
     assert bitwise_independent(1) == (True, 0.0)
+
+
+def test_in_batched_layers_a_seed_trains_the_same_whatever_neighbours_and_slot_share_its_stack():
+    torch.set_num_threads(1)
+    _, with_other_neighbours = batched_layers_independent(4)
+    assert with_other_neighbours

@@ -4,11 +4,12 @@
 the update step of the paper's agent (dueling Q-network 512-256 and the autoencoder, batch 256,
 MountainCar's 2 features and 3 actions) for N independent seeds whose parameters are stacked with
 ``tensordict.TensorDict.from_modules`` and called through ``torch.vmap`` (each seed's own batch,
-gradients, global-norm clip and Adam state), beside the same step written with the modules
-themselves for one seed. It also says whether a seed's gradients in a stack of N are bitwise
-those of the same seed in a stack of one, which decides whether a batched trainer can promise a
-seed the same ``metrics.csv`` whichever seeds share its batch. Writes
-``benchmarks/results/stacked_update.md``.
+gradients, global-norm clip and Adam state), and for the same networks written as batched layers
+(weights ``(N, in, out)``, ``torch.baddbmm``), beside the same step written with the modules
+themselves for one seed. It also says whether a seed's training is bitwise the same whatever
+seeds share its stack: in a stack of another size, and in a stack of the same size with other
+neighbours at another slot; which decides what a batched trainer can promise a seed's
+``metrics.csv``. Writes ``benchmarks/results/stacked_update.md``.
 """
 
 from __future__ import annotations
@@ -80,6 +81,59 @@ class Stack:
         return {key: p.grad.clone() for key, p in self.params.items(True, True) if key[0] != "target"}
 
 
+class BatchedLayers:
+    """The same two networks for N seeds as batched layers: weights ``(N, in, out)``, one ``baddbmm`` a layer."""
+
+    Q_TRUNK, AE = ((N_FEATURES, 512), (512, 256)), ((N_FEATURES, 128), (128, 64), (64, 32), (32, 16), (16, 1),
+                                                     (1, 16), (16, 32), (32, 64), (64, 128), (128, N_FEATURES))
+
+    def __init__(self, seeds: list[int]) -> None:
+        def layers(sizes: tuple, tag: int) -> list[list[torch.Tensor]]:
+            stacked = []
+            for k, (n_in, n_out) in enumerate(sizes):
+                weights = [torch.randn(n_in, n_out, generator=torch.Generator().manual_seed(seed * 10_000 + tag * 100 + k))
+                           / n_in ** 0.5 for seed in seeds]
+                stacked.append([torch.stack(weights).requires_grad_(), torch.zeros(len(seeds), 1, n_out, requires_grad=True)])
+            return stacked
+
+        self.q = layers((*self.Q_TRUNK, (256, 1 + N_ACTIONS)), 0)  # the last layer: value and advantages
+        self.target = [[w.detach().clone(), b.detach().clone()] for w, b in self.q]
+        self.detector = layers(self.AE, 1)
+        self.trained = [t for layer in self.q + self.detector for t in layer]
+        self.optimizer = torch.optim.Adam(self.trained, lr=3e-4, fused=True)
+
+    @staticmethod
+    def _mlp(layers: list, x: torch.Tensor) -> torch.Tensor:
+        for k, (weight, bias) in enumerate(layers):
+            x = torch.baddbmm(bias, x, weight)
+            if k < len(layers) - 1 and k != 4:  # the autoencoder's latent layer (its 5th) is linear
+                x = nn.functional.elu(x)
+        return x
+
+    def _q(self, layers: list, obs: torch.Tensor) -> torch.Tensor:
+        out = self._mlp(layers, obs)
+        value, advantage = out[..., :1], out[..., 1:]
+        return value + advantage - advantage.mean(-1, keepdim=True)
+
+    def loss(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+        error = (self._mlp(self.detector, next_obs) - next_obs).square()
+        reward = error.sum(-1).detach().clamp(0, 6)
+        with torch.no_grad():
+            target = reward + 0.99 * self._q(self.target, next_obs).max(-1).values
+        q = self._q(self.q, obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        td = nn.functional.smooth_l1_loss(q, target, reduction="none").mean(-1)
+        return td + (self._mlp(self.detector, obs) - obs).square().mean(dim=(1, 2))
+
+    def step(self, *batch: torch.Tensor) -> None:
+        self.optimizer.zero_grad()
+        self.loss(*batch).sum().backward()
+        norms = torch.stack([p.grad.flatten(1).norm(dim=1) for p in self.trained]).norm(dim=0)
+        scale = (1.0 / (norms + 1e-6)).clamp(max=1.0)
+        for p in self.trained:
+            p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
+        self.optimizer.step()
+
+
 def _batch(n: int, seed: int = 0) -> tuple[torch.Tensor, ...]:
     generator = torch.Generator().manual_seed(seed)
     obs = torch.randn(n, BATCH, N_FEATURES, generator=generator)
@@ -123,6 +177,26 @@ def bitwise_independent(n: int) -> tuple[bool, float]:
     return worst == 0.0, worst
 
 
+def _slot(stack: BatchedLayers, slot: int) -> list[torch.Tensor]:
+    return [p[slot].detach().clone() for p in stack.trained]
+
+
+def batched_layers_independent(n: int, steps: int = 3) -> tuple[bool, bool]:
+    """After ``steps`` steps on the same data, is seed 3's slot bitwise that of seed 3 (a) alone in a stack of one
+    and (b) at slot 0 of a stack of ``n`` with other neighbours, against seed 3 at slot 3 of seeds ``0..n-1``?"""
+    batch = _batch(n)
+    together, alone, others = BatchedLayers(list(range(n))), BatchedLayers([3]), BatchedLayers([3, *range(100, 99 + n)])
+    mine = [t[3:4] for t in batch]
+    moved = [torch.cat([t[3:4], t[:3], t[4:]]) for t in batch]  # seed 3's data at slot 0, the rest elsewhere
+    for _ in range(steps):
+        together.step(*batch)
+        alone.step(*mine)
+        others.step(*moved)
+    reference = _slot(together, 3)
+    return (all(torch.equal(a, b) for a, b in zip(reference, _slot(alone, 0))),
+            all(torch.equal(a, b) for a, b in zip(reference, _slot(others, 0))))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 16, 64], help="stack sizes N")
@@ -137,14 +211,22 @@ def main(argv: list[str] | None = None) -> int:
              f"{args.repeats} rounds. The step: dueling Q 512-256 + autoencoder, batch 256, TD loss on the "
              "novelty reward + the detector's MSE, per-seed global-norm clip 1.0, one fused Adam.", "",
              f"The same step written with the modules for one seed: {plain:.2f} ms.", "",
-             "| N | ms per step | ms per seed | per seed vs one-seed modules | gradients bitwise those of the seed alone |",
-             "|---|---|---|---|---|"]
+             "| N | vmap: ms per seed | vs one-seed modules | vmap: gradients bitwise those of the seed alone "
+             "| batched layers: ms per seed | vs one-seed modules |",
+             "|---|---|---|---|---|---|"]
     for n in args.seeds:
-        stack, batch = Stack(list(range(n))), _batch(n)
-        per_step = _median_ms(lambda: stack.step(*batch), args.repeats, max(2, 32 // n))
+        stack, layers, batch = Stack(list(range(n))), BatchedLayers(list(range(n))), _batch(n)
+        steps = max(2, 32 // n)
+        per_seed = _median_ms(lambda: stack.step(*batch), args.repeats, steps) / n
+        per_seed_layers = _median_ms(lambda: layers.step(*batch), args.repeats, steps) / n
         same, worst = bitwise_independent(min(n, 8))
-        lines.append(f"| {n} | {per_step:.1f} | {per_step / n:.2f} | {plain / (per_step / n):.2f}x | "
-                     f"{'yes' if same else f'no (max abs difference {worst:.1e})'}{'' if n <= 8 else ' (first 8 seeds)'} |")
+        lines.append(f"| {n} | {per_seed:.2f} | {plain / per_seed:.2f}x | "
+                     f"{'yes' if same else f'no (max abs difference {worst:.1e})'}{'' if n <= 8 else ' (first 8 seeds)'} "
+                     f"| {per_seed_layers:.2f} | {plain / per_seed_layers:.2f}x |")
+    alone, neighbours = batched_layers_independent(8)
+    lines += ["", "Batched layers, seed 3 after 3 steps on the same data, against seed 3 at slot 3 of a stack of "
+              f"seeds 0-7: bitwise the same alone (a stack of 1): {'yes' if alone else 'no'}; at slot 0 of a "
+              f"stack of 8 with other seeds: {'yes' if neighbours else 'no'}."]
     text = "\n".join(lines) + "\n"
     with open(args.out, "w") as file:
         file.write(text)
