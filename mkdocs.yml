@@ -11,6 +11,7 @@ nav:
   - Sweeps and launchers: sweeps.md
   - Performance: performance.md
   - Results: results.md
+  - SAC and a robotics maze: sac.md
   - API reference: api.md
 markdown_extensions:
   - toc:
