@@ -1,4 +1,4 @@
-"""CPU time of one DQN loss step: our DualRewardDQNLoss against the same maths in plain PyTorch.
+"""CPU time of one DQN loss step: our NoveltyDQNLoss against the same maths in plain PyTorch.
 
 The paper's network (dueling 512-256) and batch (256) on MountainCar-sized
 observations. Each implementation is timed ``--calls`` times per round with
@@ -30,7 +30,7 @@ from torchrl.data import Categorical
 from benchmarks.common import RESULTS, git_commit
 from benchmarks.tools.plain_dqn import q_loss  # the plain loop's own loss
 from torchrl_novelty.modules import DuelingQNetwork, DuelingQValueActor
-from torchrl_novelty.objectives import DualRewardDQNLoss
+from torchrl_novelty.objectives import NoveltyDQNLoss
 
 OUT = RESULTS / "loss_overhead.md"
 
@@ -81,9 +81,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     actor = DuelingQValueActor(DuelingQNetwork(2, 3), Categorical(3))
-    losses = {"ours": DualRewardDQNLoss(copy.deepcopy(actor), "intrinsic"),
+    losses = {"ours": NoveltyDQNLoss(copy.deepcopy(actor), "intrinsic"),
               "plain": _plain_loss(copy.deepcopy(actor.q_network.module))}
     if args.baseline is not None:
+        # a baseline checkout older than the rename knows only the former name
         losses["baseline"] = _load_objectives(args.baseline).DualRewardDQNLoss(copy.deepcopy(actor), "intrinsic")
     batch = _batch()
 
