@@ -54,8 +54,8 @@ def test_a_seed_reproduces_the_run():
 
 def test_the_command_line_writes_the_result_file(tmp_path):
     out = tmp_path / "run.json"
-    sac.main(["--frames", "200", "--frames-per-batch", "100", "--init-random-frames", "100", "--hidden", "16", "--batch-size", "16",
-              "--eval-every", "200", "--eval-episodes", "2", "--eval-max-steps", "20", "--no-bonus",
+    sac.main(["--frames", "200", "--frames-per-batch", "100", "--init-random-frames", "100", "--hidden", "16",
+              "--batch-size", "16", "--eval-every", "200", "--eval-episodes", "2", "--eval-max-steps", "20", "--no-bonus",
               "--threshold", "90", "--output", str(out)])
     result = json.loads(out.read_text())
     assert result["settings"]["bonus"] is False
