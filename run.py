@@ -4,6 +4,7 @@ Examples:
     python run.py                                  # MountainCar, intrinsic reward only
     python run.py env=acrobot reward=dual reward.beta=0.5
     python run.py -m seed=0,1,2 env=cartpole,acrobot
+    python run.py seeds=[0,1,2,3]                  # four seeds in one process, each in <run dir>/seed_<s>/
     python run.py resume=outputs/<date>/<run>      # continue an interrupted run
     python run.py resume=outputs/<date>/<run> budget.max_frames=400000   # ... or one its budget stopped
 """
@@ -23,9 +24,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.app.checkpoint import CheckpointError
 from torchrl_novelty.app.config import ConfigError, reward_mode_ignores
-from torchrl_novelty.app.rundir import saved_overrides
+from torchrl_novelty.app.rundir import SEEDS_FILE, saved_overrides
 from torchrl_novelty.app.signals import StopRequest
-from torchrl_novelty.app.train import NonFiniteError, train
+from torchrl_novelty.app.train import NonFiniteError, train, train_seeds
 
 log = logging.getLogger("run")
 
@@ -43,10 +44,12 @@ def resumed_dir(resume: object) -> Path | None:
 
 
 def hydra_run_dir(resume: object, fresh: str, now: str) -> str:
-    """Hydra's run dir (``conf/config.yaml``): ``fresh``; with ``resume=<run dir>`` that holds a ``last.pt``,
-    ``<run dir>/resumed/<now>``, so the resumed session's ``run.log`` and ``.hydra/`` stay with the run."""
+    """Hydra's run dir (``conf/config.yaml``): ``fresh``; with ``resume=<run dir>`` that holds a ``last.pt``
+    (or a list of seeds' ``seeds.yaml``), ``<run dir>/resumed/<now>``, so the resumed session's ``run.log``
+    and ``.hydra/`` stay with the run."""
     run_dir = resumed_dir(resume)
-    return str(run_dir / "resumed" / now) if run_dir and (run_dir / "last.pt").is_file() else fresh
+    resumable = run_dir and ((run_dir / "last.pt").is_file() or (run_dir / SEEDS_FILE).is_file())
+    return str(run_dir / "resumed" / now) if resumable else fresh
 
 
 OmegaConf.register_new_resolver("run_dir", hydra_run_dir, replace=True)
@@ -81,7 +84,7 @@ def warn_of_ignored_overrides(cfg: DictConfig, overrides: list[Override], output
     A resumed run ignores those it was not started with; a fresh one, those its reward mode never reads.
     """
     resumed = resumed_dir(cfg.get("resume"))
-    if cfg.get("resume") == "auto" and (output_dir / "last.pt").is_file():
+    if cfg.get("resume") == "auto" and any((output_dir / name).is_file() for name in ("last.pt", SEEDS_FILE)):
         resumed = output_dir
     if resumed:
         ignored = ignored_on_resume(overrides, saved_overrides(resumed))
@@ -99,7 +102,8 @@ def warn_of_ignored_overrides(cfg: DictConfig, overrides: list[Override], output
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
-    """Trains one run; returns ``-(episodes to solve)`` (unsolved: ``-(max_episodes + 1)``) for sweepers.
+    """Trains one run (or, with ``seeds``, one per seed); returns ``-(episodes to solve)`` (unsolved:
+    ``-(max_episodes + 1)``; with ``seeds``, its mean over them) for sweepers.
 
     A bad config or a diverged run is a one-line error: alone, the exit status 1; in a sweep
     (``-m``), a failed job, and the sweep goes on with the others. A stop request (Ctrl-C,
@@ -118,20 +122,29 @@ def main(cfg: DictConfig) -> float:
         try:
             if not resumed:  # a resumed run keeps its saved config: nothing to check
                 check_env_override(cfg, overrides)
-            summary = train(cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides,
-                            stop=stop)
+            many = cfg.get("seeds") is not None or (resumed is not None and (resumed / SEEDS_FILE).is_file())
+            summaries = (train_seeds if many else _train_one)(
+                cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides, stop=stop)
         except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
             print(f"error: {err}", file=sys.stderr)
             if sweep and not (serial and stop.requested):
                 raise JobError(str(err)) from None
-            summary = None
+            summaries = None
     if serial and stop.requested:
         log.warning("stop request: ending the sweep; the same command with resume=auto and this hydra.sweep.dir continues it")
         sys.exit(INTERRUPTED_EXIT)
-    if summary is None:
+    if summaries is None:
         sys.exit(1)
-    log.info("%s", summary)
-    return -float(summary["first_win_episode"] if summary["solved"] else cfg.budget.max_episodes + 1)
+    summaries = [summary for summary in summaries if summary is not None]  # None: a seed a stop kept from starting
+    for summary in summaries:
+        log.info("%s", summary)
+    objectives = [-float(summary["first_win_episode"] if summary["solved"] else cfg.budget.max_episodes + 1)
+                  for summary in summaries]
+    return sum(objectives) / len(objectives) if objectives else -float(cfg.budget.max_episodes + 1)
+
+
+def _train_one(cfg: DictConfig, run_dir: Path, **kwargs) -> list[dict]:
+    return [train(cfg, run_dir, **kwargs)]
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ defaults:
   - _self_
 
 seed: 0
+seeds: null           # a list of seeds trained in one process, each in its own run dir seed_<s>/ (then seed is unused)
+slots: null           # with seeds: how many train at once (null: all); a finished seed's slot takes the next
 device: cpu
 threads: 1            # torch threads per run; 1 lets two runs share two cores
 resume: null          # a run dir to continue from its last.pt (with its own config; budget.* given here apply); auto: this run's own dir if it has one

@@ -311,3 +311,9 @@ def test_the_extrinsic_baseline_trains_the_same_under_either_timing(tmp_path):
               tmp_path / timing)
         metrics.append((tmp_path / timing / "metrics.csv").read_text())
     assert metrics[0] == metrics[1] and reward_mode_ignores("timing", "extrinsic")
+
+
+def test_a_range_of_seeds_reads_as_a_list():
+    assert list(make_config("seeds=${range:2,8,2}").seeds) == [2, 4, 6]
+    with pytest.raises(ConfigError, match=r"^seeds: .*range:0,x.*give one to three integers"):
+        validate(make_config("seeds=${range:0,x}"))

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from conftest import TINY, make_config
+from torchrl_novelty.app.callbacks import Callback
 from torchrl_novelty.app.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_novelty.app.evaluate import evaluate
 from torchrl_novelty.app.greedy_eval import COLUMNS, TRAINING_EVAL_SEED_OFFSET, rng_untouched
@@ -71,24 +72,17 @@ def test_a_row_per_evaluation_and_best_pt_plays_back_its_mean(tmp_path):
     assert evaluate(tmp_path / BEST_FILE, episodes=2)["episodes"] == 2  # held-out episodes by default
 
 
-def test_a_killed_run_with_evaluation_resumes_as_if_never_stopped(tmp_path, monkeypatch):
-    import torchrl_novelty.app.train as train_module
-
+def test_a_killed_run_with_evaluation_resumes_as_if_never_stopped(tmp_path):
     cfg = _cartpole("budget.max_episodes=8", "logger.checkpoint_every=3", "eval.every=20", "eval.episodes=2")
     whole = train(cfg, tmp_path / "whole")
-    finished_episodes, seen = train_module._finished_episodes, []
 
-    def killed_in_episode_5(*args):
-        rows = finished_episodes(*args)
-        seen.extend(rows)
-        if len(seen) >= 5:
-            raise KeyboardInterrupt("SIGKILL after the checkpoint of episode 3")
-        return rows
+    class KilledInEpisode5(Callback):
+        def on_episode_end(self, agent, row):
+            if row["episode"] == 5:
+                raise KeyboardInterrupt("SIGKILL after the checkpoint of episode 3")
 
-    monkeypatch.setattr(train_module, "_finished_episodes", killed_in_episode_5)
     with pytest.raises(KeyboardInterrupt):
-        train(cfg, tmp_path / "cut")
-    monkeypatch.undo()
+        train(cfg, tmp_path / "cut", callbacks=[KilledInEpisode5()])
     cut = tmp_path / "cut"
     checkpoint_frames = load_checkpoint(cut / "last.pt")["progress"]["frames"]
     assert int(read_metrics(cut / GREEDY_EVAL_FILE)[-1]["frames"]) > checkpoint_frames  # rows the resume must drop

@@ -1,6 +1,5 @@
-"""benchmarks/tools/phases.py: every phase of both loops is timed, and our training loop is left as it was."""
+"""benchmarks/tools/phases.py: every phase of both loops is timed, through a callback of our training loop."""
 
-import torchrl_novelty.app.train as train_module
 from benchmarks.tools import phases
 
 
@@ -17,9 +16,3 @@ def test_each_phase_of_both_loops_gets_time_and_the_table_sums_them(tmp_path):
         assert plain > 0 or phase in plain_free, phase
     total = float(rows["**total**"][0])
     assert abs(total - sum(float(rows[phase][0]) for phase in phases.PHASES)) < 0.01
-
-
-def test_the_training_loop_is_restored_after_a_measurement():
-    build, step, collector = train_module.build, train_module._optimizer_step, train_module.Collector
-    phases.run_ours("cartpole", 260)
-    assert (train_module.build, train_module._optimizer_step, train_module.Collector) == (build, step, collector)

@@ -12,7 +12,19 @@ from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.detectors import AutoEncoder
 from torchrl_novelty.app.evaluate import evaluate
 from torchrl_novelty.app.metrics import METRICS, cpu_model, read_metrics
+from torchrl_novelty.app.agent import finished_episodes
+from torchrl_novelty.app.callbacks import Callback
 from torchrl_novelty.app.train import NonFiniteError, train
+
+
+class KilledAtTheFirstFrame(Callback):
+    """As a SIGKILL or a second Ctrl-C: training aborts (here at its first frame), with no checkpoint."""
+
+    def __init__(self, why: str) -> None:
+        self.why = why
+
+    def on_frames(self, agent):
+        raise KeyboardInterrupt(self.why)
 
 
 def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
@@ -99,59 +111,44 @@ def test_a_fresh_run_in_a_used_dir_leaves_nothing_of_the_earlier_run_for_its_own
     assert played  # the earlier winner's cached evaluation was not served for this one
 
 
-def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path, monkeypatch):
-    import torchrl_novelty.app.train as train_module
-
+def test_a_continuing_run_has_no_summary_until_it_ends(tmp_path):
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
-    finished_episodes, seen = train_module._finished_episodes, []
+    seen = []
 
-    def look_at_the_summary(*args):
-        rows = finished_episodes(*args)
-        seen.extend((tmp_path / "summary.json").exists() for _ in rows)
-        return rows
+    class LookAtTheSummary(Callback):
+        def on_episode_end(self, agent, row):
+            seen.append((tmp_path / "summary.json").exists())
 
-    monkeypatch.setattr(train_module, "_finished_episodes", look_at_the_summary)
-    train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2})
+    train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 2},
+          callbacks=[LookAtTheSummary()])
     assert seen == [False]  # the report took the earlier max_episodes summary for the outcome of a running run
     assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2
 
 
-def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path, monkeypatch):
-    import torchrl_novelty.app.train as train_module
-
+def test_a_finished_run_whose_continuation_died_gets_its_summary_back(tmp_path):
     first = train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path)
-
-    def second_ctrl_c(*args):
-        raise KeyboardInterrupt("SIGINT after a stop request: stopping without a checkpoint")
-
-    monkeypatch.setattr(train_module, "_finished_episodes", second_ctrl_c)
     with pytest.raises(KeyboardInterrupt):
-        train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 3})
+        train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 3},
+              callbacks=[KilledAtTheFirstFrame("SIGINT after a stop request: stopping without a checkpoint")])
     assert not (tmp_path / "summary.json").exists()
-    monkeypatch.undo()
     again = train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path)  # under its own budget
     assert {k: v for k, v in again.items() if k != "machine"} == {k: v for k, v in first.items() if k != "machine"}
 
 
-def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(tmp_path, monkeypatch):
+def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(tmp_path):
     import torchrl_novelty.app.evaluate as evaluate_module
-    import torchrl_novelty.app.train as train_module
 
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
     (tmp_path / "winner.pt").write_bytes((tmp_path / "last.pt").read_bytes())  # as if it had solved
     evaluate_module.cached_evaluation(tmp_path, episodes=1)
     assert buffer_dirs(tmp_path) and (tmp_path / "eval.json").is_file()
 
-    def killed(*args):
-        raise KeyboardInterrupt("killed before its first checkpoint")
-
-    monkeypatch.setattr(train_module, "_finished_episodes", killed)
     with pytest.raises(KeyboardInterrupt):
-        train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path)
+        train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path,
+              callbacks=[KilledAtTheFirstFrame("killed before its first checkpoint")])
     left = {path.name for path in tmp_path.iterdir()}
     assert not left & {"last.pt", "winner.pt", "summary.json", "eval.json", "overrides.yaml"}, left
     assert not buffer_dirs(tmp_path)  # train() was given no overrides: the earlier run's are not this one's
-    monkeypatch.undo()
     # resume=auto started afresh; with the earlier run's last.pt it failed on its missing winner.pt
     summary = train(make_config("env=cartpole", *TINY, "env.threshold=1000", "budget.max_episodes=1",
                                 "resume=auto"), tmp_path)
@@ -159,7 +156,7 @@ def test_a_fresh_run_that_dies_in_a_used_dir_leaves_no_state_of_the_earlier_run(
 
 
 def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path, monkeypatch):
-    import torchrl_novelty.app.train as train_module
+    import torchrl_novelty.app.agent as agent_module
 
     train(make_config("env=cartpole", *TINY, "budget.max_episodes=1"), tmp_path, overrides=["budget.max_episodes=1"])
     assert buffer_dirs(tmp_path)
@@ -168,7 +165,7 @@ def test_a_fresh_run_whose_build_fails_leaves_the_earlier_run_as_it_was(tmp_path
     def failing_build(*args, **kwargs):
         raise RuntimeError("out of memory")
 
-    monkeypatch.setattr(train_module, "build", failing_build)
+    monkeypatch.setattr(agent_module, "build", failing_build)
     with pytest.raises(RuntimeError, match="out of memory"):
         train(make_config("env=cartpole", *TINY, "env.threshold=1000"), tmp_path, overrides=["env.threshold=1000"])
     assert {path.relative_to(tmp_path): path.read_bytes() for path in tmp_path.rglob("*") if path.is_file()} == before
@@ -185,22 +182,19 @@ def test_a_continuation_that_cannot_load_its_buffer_keeps_the_finished_summary(t
 
 
 @pytest.mark.parametrize("timing, stored", [("stored", True), ("update", False)])
-def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_path, monkeypatch, timing, stored):
+def test_stored_timing_stores_the_reward_and_update_recomputes_it(tiny_cfg, tmp_path, timing, stored):
     seen = {}
-    import torchrl_novelty.app.train as train_module
 
-    original = train_module._update
+    class Spy(Callback):
+        def on_update(self, agent, losses):
+            parts = agent.parts
+            seen["stored"] = ("next", "intrinsic_reward") in parts.buffer.storage[:1].keys(True)
+            if not stored:  # a sampled batch's reward is the current detector's, with the statistics as they are now
+                batch = parts.buffer.sample()
+                rescored = parts.episode_scorer(batch.clone())  # frozen; shares the detector and statistics
+                seen["current"] = torch.equal(batch["next", "intrinsic_reward"], rescored["next", "intrinsic_reward"])
 
-    def spy(parts, settings, progress):
-        seen["stored"] = ("next", "intrinsic_reward") in parts.buffer.storage[:1].keys(True)
-        if not stored:  # a sampled batch's reward is the current detector's, with the statistics as they are now
-            batch = parts.buffer.sample()
-            rescored = parts.episode_scorer(batch.clone())  # frozen; shares the detector and statistics
-            seen["current"] = torch.equal(batch["next", "intrinsic_reward"], rescored["next", "intrinsic_reward"])
-        return original(parts, settings, progress)
-
-    monkeypatch.setattr(train_module, "_update", spy)
-    train(tiny_cfg("budget.max_episodes=2", f"timing={timing}"), tmp_path)
+    train(tiny_cfg("budget.max_episodes=2", f"timing={timing}"), tmp_path, callbacks=[Spy()])
     assert seen["stored"] == stored
     assert seen.get("current", True)
 
@@ -341,7 +335,8 @@ def test_resume_auto_continues_an_interrupted_run(tiny_cfg, tmp_path, monkeypatc
     class StopAfterTwoEpisodes(train_module.StopRequest):
         @property
         def requested(self):
-            return len((tmp_path / "metrics.csv").read_text().splitlines()) > 2
+            metrics = tmp_path / "metrics.csv"  # polled from before the run starts
+            return metrics.is_file() and len(metrics.read_text().splitlines()) > 2
 
         @requested.setter
         def requested(self, value):
@@ -374,7 +369,8 @@ def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished
     class StopInTheSecondEpisode(train_module.StopRequest):
         @property
         def requested(self):
-            return len((tmp_path / "cut" / "metrics.csv").read_text().splitlines()) > 2  # at its end
+            metrics = tmp_path / "cut" / "metrics.csv"
+            return metrics.is_file() and len(metrics.read_text().splitlines()) > 2  # at its end
 
         @requested.setter
         def requested(self, value):
@@ -386,17 +382,11 @@ def test_a_stop_request_in_the_episode_that_reaches_max_frames_leaves_a_finished
     assert (summary["stop_reason"], summary["episodes"], summary["frames"]) == ("max_frames", 2, frames)
 
 
-def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run_is_saved(tiny_cfg, tmp_path,
-                                                                                          monkeypatch):
-    import torchrl_novelty.app.train as train_module
-
-    finished_episodes = train_module._finished_episodes
-
-    def sigusr2_after_the_first_episode(*args):
-        rows = finished_episodes(*args)
-        if rows:
-            os.kill(os.getpid(), signal.SIGUSR2)  # as submitit before a Slurm time limit
-        return rows
+def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run_is_saved(tiny_cfg, tmp_path):
+    class Sigusr2AfterTheFirstEpisode(Callback):
+        def on_episode_end(self, agent, row):
+            if row["episode"] == 1:
+                os.kill(os.getpid(), signal.SIGUSR2)  # as submitit before a Slurm time limit; the run stops at the next
 
     seen_by_the_handler = []
 
@@ -405,14 +395,13 @@ def test_a_signal_is_handed_on_to_the_handler_installed_before_only_once_the_run
         seen_by_the_handler.append(load_checkpoint(tmp_path / "last.pt")["progress"]["episode"])
         raise SystemExit(-1)
 
-    monkeypatch.setattr(train_module, "_finished_episodes", sigusr2_after_the_first_episode)
     previous = signal.signal(signal.SIGUSR2, requeue_and_exit)
     try:
         with pytest.raises(SystemExit):
-            train(tiny_cfg("budget.max_episodes=50"), tmp_path)
+            train(tiny_cfg("budget.max_episodes=50"), tmp_path, callbacks=[Sigusr2AfterTheFirstEpisode()])
     finally:
         signal.signal(signal.SIGUSR2, previous)
-    assert seen_by_the_handler == ["interrupted", 1] and len(buffer_dirs(tmp_path)) == 1
+    assert seen_by_the_handler == ["interrupted", 2] and len(buffer_dirs(tmp_path)) == 1
 
 
 def test_a_solved_run_keeps_no_replay_buffer(tmp_path):
@@ -437,8 +426,6 @@ def test_a_run_its_frame_cap_stopped_mid_episode_is_not_continued(tiny_cfg, tmp_
 
 def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(tiny_cfg, tmp_path):
     from torchrl_novelty.app.builders import build
-    from torchrl_novelty.app.train import _finished_episodes
-
     parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
     episodes = [parts.env.rollout(10, parts.policy, break_when_any_done=False) for _ in range(2)]
     for td in episodes:
@@ -446,7 +433,7 @@ def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(ti
         parts.buffer.extend(td)  # 20 frames into 16 slots: the second episode wraps around
     count = int(parts.novelty.count)
     expected = parts.episode_scorer.intrinsic_reward(episodes[1]["next", "observation"]).sum().item()
-    (row,) = _finished_episodes(parts, episodes[1], frames_before=10)
+    (row,) = finished_episodes(parts, episodes[1], frames_before=10)
     assert row["frames"] == 20 and row["length"] == 10 and row["intrinsic_score"] == pytest.approx(expected)
     assert int(parts.novelty.count) == count  # scoring does not move the statistics
 
@@ -457,16 +444,14 @@ def test_update_timing_scores_each_episode_from_its_next_states_in_the_buffer(ti
 
 def test_episode_lookup_refuses_a_buffer_not_written_once_per_frame(tiny_cfg):
     from torchrl_novelty.app.builders import build
-    from torchrl_novelty.app.train import _finished_episodes
-
     parts = build(tiny_cfg("buffer.size=16", "buffer.batch_size=16"))
     episode = parts.env.rollout(10, parts.policy, break_when_any_done=False)
     episode["next", "done"][-1] = True  # the batch ends an episode
     parts.buffer.extend(episode)
-    assert len(_finished_episodes(parts, episode, frames_before=0)) == 1
+    assert len(finished_episodes(parts, episode, frames_before=0)) == 1
     parts.buffer.extend(episode[:1])  # one write more than the loop counted frames
     with pytest.raises(RuntimeError, match="counts 11 writes after 10 frames"):
-        _finished_episodes(parts, episode, frames_before=0)
+        finished_episodes(parts, episode, frames_before=0)
 
 
 def test_compile_knob_compiles_the_networks_in_place_and_trains(tiny_cfg, tmp_path):

@@ -1,9 +1,9 @@
 """Where a frame's time goes: CPU ms per phase of our loop beside the plain-PyTorch loop.
 
 Both loops run at the paper's settings (intrinsic reward, ``timing=update``) for
-``--frames`` frames. Ours is ``torchrl_novelty.app.train.train`` itself, unchanged:
-its components are wrapped so that each call ends a phase (the collector's
-iteration, the buffer's ``extend`` and ``sample``, the two losses, the optimizer
+``--frames`` frames. Ours is ``torchrl_novelty.app.train.train`` itself, with a
+callback that wraps the agent's components so that each call ends a phase (the
+collection, the buffer's ``extend`` and ``sample``, the two losses, the optimizer
 steps, the target update); whatever runs between them is "loop rest" (building
 everything before the first frame is left out, in both loops). The plain
 loop (``benchmarks/tools/plain_dqn.py``) marks the same phases inline. Time is
@@ -25,15 +25,15 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
-from unittest import mock
 
 import torch
 from hydra import compose, initialize_config_dir
 
-import torchrl_novelty.app.train as train_module
 from benchmarks.common import ENVS, RESULTS, ROOT, git_commit
 from benchmarks.tools.plain_dqn import run as run_plain
-from torchrl_novelty.app.builders import Components
+from torchrl_novelty.app.agent import Agent
+from torchrl_novelty.app.callbacks import Callback
+from torchrl_novelty.app.train import train
 
 OUT = RESULTS / "phases.md"
 PHASES = ("collect", "store", "sample + reward", "detector loss", "detector backward + step", "DQN loss",
@@ -53,56 +53,48 @@ class PhaseClock:
         self._last = now
 
 
-def _instrumented(parts: Components, clock: PhaseClock) -> Components:
-    def ending(phase: str, fn):
-        def call(*args, **kwargs):
-            clock.mark("loop rest")
-            out = fn(*args, **kwargs)
-            clock.mark(phase)
-            return out
-        return call
+class PhaseTimer(Callback):
+    """Marks the phases of our loop: each agent's components are wrapped when it starts, so that each call
+    ends a phase; the optimizer steps end where the next component is called."""
 
-    parts.buffer.extend = ending("store", parts.buffer.extend)
-    parts.buffer.sample = ending("sample + reward", parts.buffer.sample)
-    parts.target_updater.step = ending("target update", parts.target_updater.step)
-    for module, phase in ((parts.novelty_loss, "detector loss"), (parts.dqn_loss, "DQN loss")):
-        module.register_forward_pre_hook(lambda *_: clock.mark("loop rest"))
-        module.register_forward_hook(lambda *_, phase=phase: clock.mark(phase))
-    return parts
+    def __init__(self, clock: PhaseClock) -> None:
+        self.clock = clock
+
+    def on_agent_start(self, agent: Agent) -> None:
+        clock, parts = self.clock, agent.parts
+        clock.mark("setup")
+
+        def ending(phase: str, fn, before: str = "loop rest"):
+            def call(*args, **kwargs):
+                clock.mark(before)
+                out = fn(*args, **kwargs)
+                clock.mark(phase)
+                return out
+            return call
+
+        agent.collect = ending("collect", agent.collect)
+        parts.buffer.extend = ending("store", parts.buffer.extend)
+        parts.buffer.sample = ending("sample + reward", parts.buffer.sample)
+        # the Q-network's backward and step run between its loss and the target update
+        parts.target_updater.step = ending("target update", parts.target_updater.step, before="DQN backward + step")
+        # the detector's, between its loss and the Q-network's
+        dqn_before = "detector backward + step" if parts.novelty_loss is not None else "loop rest"
+        parts.dqn_loss.register_forward_pre_hook(lambda *_: clock.mark(dqn_before))
+        parts.dqn_loss.register_forward_hook(lambda *_: clock.mark("DQN loss"))
+        if parts.novelty_loss is not None:
+            parts.novelty_loss.register_forward_pre_hook(lambda *_: clock.mark("loop rest"))
+            parts.novelty_loss.register_forward_hook(lambda *_: clock.mark("detector loss"))
 
 
 def run_ours(env_name: str, frames: int) -> dict[str, float]:
     """CPU seconds per phase of ``train`` over ``frames`` frames."""
     clock = PhaseClock()
-    real_build, real_step, real_collector = train_module.build, train_module._optimizer_step, train_module.Collector
-
-    detector_optimizers = []
-
-    def build(cfg, first_episode=0):
-        parts = _instrumented(real_build(cfg, first_episode), clock)
-        detector_optimizers.append(parts.novelty_optimizer)
-        return parts
-
-    def optimizer_step(optimizer, loss, clip):
-        clock.mark("loop rest")
-        real_step(optimizer, loss, clip)
-        clock.mark("detector backward + step" if optimizer in detector_optimizers else "DQN backward + step")
-
-    class Collector(real_collector):
-        def __iter__(self):
-            clock.mark("setup")
-            for batch in super().__iter__():
-                clock.mark("collect")
-                yield batch
-                clock.mark("loop rest")
-
     overrides = [f"env={env_name}", "reward=intrinsic", "timing=update", f"budget.max_frames={frames}",
                  "logger.progress=false", "logger.backend=none", "logger.checkpoint_every=0", "threads=1"]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
         cfg = compose(config_name="config", overrides=overrides)
-    with mock.patch.object(train_module, "build", build), mock.patch.object(train_module, "Collector", Collector), \
-            mock.patch.object(train_module, "_optimizer_step", optimizer_step), tempfile.TemporaryDirectory() as run_dir:
-        train_module.train(cfg, run_dir)
+    with tempfile.TemporaryDirectory() as run_dir:
+        train(cfg, run_dir, callbacks=[PhaseTimer(clock)])
     return {phase: clock.seconds[phase] for phase in PHASES}
 
 

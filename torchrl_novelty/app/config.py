@@ -30,6 +30,18 @@ LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow"
 ABSENT = object()
 
 
+def _integer_range(*bounds: str) -> list[int]:
+    """``${range:0,100}`` in a config value: ``list(range(0, 100))`` (for ``seeds``)."""
+    try:
+        return list(range(*(int(bound) for bound in bounds)))
+    except (TypeError, ValueError):
+        raise ConfigError(f"${{range:{','.join(map(str, bounds))}}}: give one to three integers, as to Python's "
+                          "range (${range:0,100})") from None
+
+
+OmegaConf.register_new_resolver("range", _integer_range, replace=True)
+
+
 class ConfigError(ValueError):
     """A config value is invalid; the message names the key, the value and what is allowed."""
 
@@ -97,7 +109,7 @@ def validate(cfg: DictConfig) -> None:
     Hydra has checked each key's type against :mod:`~torchrl_novelty.app.schema`; the values a library
     class takes are checked by its constructor when :func:`~torchrl_novelty.app.builders.build` builds
     it (the error then names the config key). Left here: keys added with ``+`` that the schema does not
-    declare, a value left ``???``, the app's own keys (seed, threads, device, budget, buffer, collector,
+    declare, a value left ``???``, the app's own keys (seed, seeds, slots, threads, device, budget, buffer, collector,
     learning rates and clips, target init, timing, precision, logger, evaluation, stop rule) and the env.
 
     Args:
@@ -108,6 +120,10 @@ def validate(cfg: DictConfig) -> None:
     """
     _check_known_keys(cfg)
     _require(cfg, "seed", lambda v: 0 <= v < 2**32, "an integer in [0, 2**32 - 1]")
+    _require(cfg, "seeds", lambda v: v is None or (len(v) >= 1 and len(set(v)) == len(v)
+                                                   and all(0 <= seed < 2**32 for seed in v)),
+             "null or a non-empty list of distinct integers in [0, 2**32 - 1]")
+    _require(cfg, "slots", lambda v: v is None or v >= 1, "null or an integer >= 1")
     _require(cfg, "threads", lambda v: v >= 1, "an integer >= 1")
     gpus = torch.cuda.device_count()  # 0 where torch has no CUDA or sees no GPU
     _require(cfg, "device", lambda v: _is_device(v, gpus),

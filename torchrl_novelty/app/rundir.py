@@ -7,6 +7,9 @@ overrides it was started with), ``metrics.csv`` and ``timing.csv`` (a row per ep
 ``greedy_eval.csv`` (a row per greedy evaluation) and ``best.pt`` (the best greedy policy), the cached evaluations
 ``eval.json`` / ``eval_winning.json`` (named by their checkpoint's SHA-256) and, once the run
 ends, a one-line ``summary.json``. ``.lock`` holds the dir for the process training there.
+
+A list of seeds trained in one process (``seeds=[...]``) writes one such run dir per seed,
+``seed_<s>/``, beside ``seeds.yaml`` (the config they were started with) and ``overrides.yaml``.
 """
 
 from __future__ import annotations
@@ -26,15 +29,16 @@ try:
 except ImportError:  # Windows: runs are not locked
     fcntl = None
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
 
 __all__ = ["BEST_FILE", "CONFIG_FILE", "EVAL_FILE", "GREEDY_EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
-           "RUN_DIR_FORMAT", "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
-           "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_summary",
-           "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "write_summary"]
+           "RUN_DIR_FORMAT", "SEEDS_FILE", "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
+           "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_seeds",
+           "read_summary", "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "seed_dir",
+           "seed_overrides", "write_seeds", "write_summary"]
 
 #: The version of this layout, in every ``summary.json`` (``"format"``); ``python -m torchrl_novelty.app.migrate``
 #: brings older run dirs to it.
@@ -53,6 +57,8 @@ EVAL_WINNING_FILE = "eval_winning.json"
 GREEDY_EVAL_FILE = "greedy_eval.csv"
 #: The policy of the best greedy evaluation so far, loadable like ``winner.pt``.
 BEST_FILE = "best.pt"
+#: In the dir of a list of seeds: the config they were started with and the launch's overrides.
+SEEDS_FILE = "seeds.yaml"
 
 
 class RunDirInUse(CheckpointError):
@@ -283,3 +289,36 @@ def read_summary(run_dir: str | Path) -> dict[str, Any] | None:
 def write_summary(run_dir: str | Path, summary: dict[str, Any]) -> None:
     """Writes ``summary.json``, one line."""
     (Path(run_dir) / SUMMARY_FILE).write_text(json.dumps(summary) + "\n")
+
+
+def seed_dir(run_dir: str | Path, seed: int) -> Path:
+    """The run dir of ``seed`` in the dir of a list of seeds."""
+    return Path(run_dir) / f"seed_{seed}"
+
+
+def seed_overrides(overrides: Sequence[str], seed: int) -> list[str]:
+    """The overrides of a list-of-seeds launch as one seed's run: ``seeds``, ``slots`` and ``seed`` become ``seed=<seed>``.
+
+    Example:
+        >>> seed_overrides(["env=acrobot", "seeds=[0,1,2]", "slots=2"], 1)
+        ['env=acrobot', 'seed=1']
+    """
+    kept = [item for item in overrides if item.lstrip("+~").split("=", 1)[0] not in ("seeds", "slots", "seed")]
+    return [*kept, f"seed={seed}"]
+
+
+def write_seeds(run_dir: str | Path, cfg: DictConfig, overrides: Sequence[str]) -> None:
+    """Writes :data:`SEEDS_FILE` (``cfg`` without its ``resume``) and :data:`OVERRIDES_FILE` in a list of seeds' dir."""
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config["resume"] = None
+    (Path(run_dir) / SEEDS_FILE).write_text(OmegaConf.to_yaml({"config": config, "overrides": list(overrides)}))
+    save_overrides(run_dir, overrides)
+
+
+def read_seeds(run_dir: str | Path) -> tuple[DictConfig, list[str]]:
+    """The config and the overrides a list of seeds in ``run_dir`` was started with (:func:`write_seeds`)."""
+    path = Path(run_dir) / SEEDS_FILE
+    if not path.is_file():
+        raise CheckpointError(f"resume: {run_dir} holds neither a last.pt nor a {SEEDS_FILE} (a list of seeds' dir)")
+    saved = OmegaConf.load(path)
+    return saved.config, list(saved.overrides)

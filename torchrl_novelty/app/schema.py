@@ -140,6 +140,8 @@ class Config:
     novelty: Any = MISSING  # the node of the novelty= choice (registry.DETECTORS)
     timing: TimingConfig = MISSING
     seed: int = MISSING
+    seeds: Optional[list[int]] = MISSING
+    slots: Optional[int] = MISSING
     device: str = MISSING
     threads: int = MISSING
     resume: Optional[str] = MISSING
