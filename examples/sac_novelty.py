@@ -9,6 +9,12 @@ written to ``("next", "mixed_reward")`` and given to the loss with
 autoencoder on standardised observations, trained on the same sampled batch
 after the SAC step. ``--no-bonus`` trains plain SAC on the env's reward.
 
+The greedy policy is evaluated every ``--eval-every`` frames; the actor's weights
+at the best of these evaluations are kept (as SB3's ``EvalCallback`` keeps its
+best model) and, after training, re-evaluated on episodes seeded apart from the
+ones that picked them, so the kept policy's score is not the maximum of noisy
+evaluations. ``--best-output`` saves those weights.
+
 Dict observations (gymnasium-robotics mazes) take ``--policy-keys`` (concatenated
 into the actor's and critics' input) and ``--novelty-key`` (what the detector
 reads, e.g. the agent's own state without the goal).
@@ -23,6 +29,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import logging
 import platform
@@ -51,6 +58,10 @@ logger = logging.getLogger(__name__)
 
 #: The actor's and critics' input when ``--policy-keys`` names several keys.
 POLICY_INPUT = "policy_input"
+#: Added to ``--seed`` to seed the periodic evaluations' episodes, which select the kept policy.
+SELECTION_SEED_OFFSET = 10_000
+#: Added to ``--seed`` to seed the episodes that re-evaluate the kept policy after training.
+REEVALUATION_SEED_OFFSET = 20_000
 
 
 def make_env(env_id: str, seed: int, policy_keys: Sequence[str] = ("observation",), num_envs: int = 0) -> TransformedEnv:
@@ -133,6 +144,42 @@ def evaluate(actor: ProbabilisticActor, env: TransformedEnv, max_steps: int) -> 
     return {"mean_return": returns.mean().item(), "success_rate": success.float().mean().item()}
 
 
+class BestPolicy:
+    """The actor's weights at its best greedy evaluation so far (the first of equal bests).
+
+    Examples:
+        >>> best = BestPolicy()
+        >>> actor = nn.Linear(1, 1)
+        >>> best.offer(actor, {"frames": 5000, "mean_return": 10.0})
+        True
+        >>> best.offer(actor, {"frames": 10000, "mean_return": 10.0})
+        False
+        >>> best.frames, best.mean_return
+        (5000, 10.0)
+    """
+
+    def __init__(self) -> None:
+        self.frames: int | None = None
+        self.mean_return = -float("inf")
+        self.state_dict: dict[str, torch.Tensor] | None = None
+
+    def offer(self, actor: nn.Module, evaluation: dict[str, float]) -> bool:
+        """Keeps a copy of ``actor``'s weights if ``evaluation`` beats the best so far; says whether it did."""
+        if not evaluation["mean_return"] > self.mean_return:
+            return False
+        self.frames, self.mean_return = int(evaluation["frames"]), evaluation["mean_return"]
+        self.state_dict = copy.deepcopy(actor.state_dict())
+        return True
+
+    def policy(self, actor: nn.Module) -> nn.Module:
+        """A copy of ``actor`` holding the kept weights."""
+        if self.state_dict is None:
+            raise ValueError("no evaluation was offered, so no policy was kept")
+        kept = copy.deepcopy(actor)
+        kept.load_state_dict(self.state_dict)
+        return kept
+
+
 def mix_rewards(batch: TensorDictBase, beta: float) -> TensorDictBase:
     """Eq. 4: ``("next", "mixed_reward") = reward + beta * intrinsic_reward``."""
     batch["next", "mixed_reward"] = batch["next", "reward"] + beta * batch["next", "intrinsic_reward"]
@@ -163,7 +210,7 @@ def build(env_id: str = "MountainCarContinuous-v0", seed: int = 0, frames: int =
     if novelty_key not in env.observation_spec.keys():
         raise ValueError(f"--novelty-key {novelty_key!r} is not an observation of {env_id}; it has "
                          f"{sorted(map(str, env.observation_spec.keys()))}")
-    eval_env = make_env(env_id, seed + 10_000, policy_keys, num_envs=eval_episodes)
+    eval_env = make_env(env_id, seed + SELECTION_SEED_OFFSET, policy_keys, num_envs=eval_episodes)
     actor, qvalue = make_sac(env, policy_key(policy_keys), hidden)
 
     loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", delay_qvalue=True, alpha_init=1.0)
@@ -216,7 +263,10 @@ def train(env_id: str = "MountainCarContinuous-v0", seed: int = 0, frames: int =
     """Trains SAC (with the novelty bonus unless ``bonus=False``) and evaluates the greedy policy.
 
     Returns a dict with the settings, the periodic evaluations (``frames``, ``mean_return``,
-    ``success_rate``), the final one and the first evaluated frame count whose mean reached ``threshold``.
+    ``success_rate``), the final one, the first evaluated frame count whose mean reached ``threshold``,
+    and ``best``: the kept policy's ``frames`` and ``selection_mean_return`` (its periodic evaluation),
+    and its ``mean_return`` and ``success_rate`` over ``eval_episodes`` fresh episodes seeded with
+    ``seed + REEVALUATION_SEED_OFFSET`` (``eval_seed``). ``"best_state_dict"`` holds its weights.
     """
     _check(frames=frames, beta=beta, batch_size=batch_size, frames_per_batch=frames_per_batch,
            eval_every=eval_every, eval_episodes=eval_episodes, eval_max_steps=eval_max_steps,
@@ -227,7 +277,7 @@ def train(env_id: str = "MountainCarContinuous-v0", seed: int = 0, frames: int =
     collector = Collector(parts.env, parts.actor, frames_per_batch=frames_per_batch, total_frames=frames,
                           init_random_frames=init_random_frames, auto_register_policy_transforms=False)
     collector.set_seed(seed)
-    evaluations, collected, next_eval, start = [], 0, eval_every, time.perf_counter()
+    evaluations, best, collected, next_eval, start = [], BestPolicy(), 0, eval_every, time.perf_counter()
     for data in collector:
         parts.buffer.extend(data.reshape(-1))
         collected += data.numel()
@@ -237,9 +287,14 @@ def train(env_id: str = "MountainCarContinuous-v0", seed: int = 0, frames: int =
         collector.update_policy_weights_()
         if collected >= next_eval or collected >= frames:
             evaluations.append({"frames": collected, **evaluate(parts.actor, parts.eval_env, eval_max_steps)})
+            best.offer(parts.actor, evaluations[-1])
             logger.info("%s", evaluations[-1])
             next_eval += eval_every
     collector.shutdown()
+    eval_seed = seed + REEVALUATION_SEED_OFFSET
+    fresh_env = make_env(env_id, eval_seed, policy_keys, num_envs=eval_episodes)
+    reevaluation = evaluate(best.policy(parts.actor), fresh_env, eval_max_steps)
+    logger.info("kept best from %d frames, re-evaluated: %s", best.frames, reevaluation)
     seconds = time.perf_counter() - start
     reached = [e["frames"] for e in evaluations if threshold is not None and e["mean_return"] >= threshold]
     return {
@@ -247,6 +302,9 @@ def train(env_id: str = "MountainCarContinuous-v0", seed: int = 0, frames: int =
         "evaluations": evaluations,
         "final": evaluations[-1],
         "frames_to_threshold": reached[0] if reached else None,
+        "best": {"frames": best.frames, "selection_mean_return": best.mean_return, "eval_seed": eval_seed,
+                 **reevaluation},
+        "best_state_dict": best.state_dict,
         "seconds": seconds,
         "frames_per_second": collected / seconds,
     }
@@ -295,6 +353,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     parser.add_argument("--threshold", type=float, default=None,
                         help="mean greedy return that counts as solved (MountainCarContinuous: 90)")
     parser.add_argument("--output", type=Path, default=None, help="write the result as JSON here")
+    parser.add_argument("--best-output", type=Path, default=None,
+                        help="torch.save the kept best actor's state_dict here")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -304,13 +364,18 @@ def main(argv: Sequence[str] | None = None) -> dict:
                    utd_ratio=args.utd_ratio,
                    eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                    eval_max_steps=args.eval_max_steps, threshold=args.threshold)
+    best_state_dict = result.pop("best_state_dict")
+    if args.best_output is not None:
+        args.best_output.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(best_state_dict, args.best_output)
     result["machine"] = {"cpu": _cpu_name(), "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
                          "torchrl": torchrl.__version__}
     text = json.dumps(result, indent=1)
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(text + "\n")
-    print(json.dumps({"final": result["final"], "frames_to_threshold": result["frames_to_threshold"],
+    print(json.dumps({"final": result["final"], "best": result["best"],
+                      "frames_to_threshold": result["frames_to_threshold"],
                       "frames_per_second": round(result["frames_per_second"], 1)}))
     return result
 

@@ -52,15 +52,53 @@ def test_a_seed_reproduces_the_run():
     assert [e["frames"] for e in first["evaluations"]] == [100, 200]
 
 
-def test_the_command_line_writes_the_result_file(tmp_path):
-    out = tmp_path / "run.json"
+def test_the_kept_best_is_the_first_highest_periodic_evaluation():
+    result = sac.train(seed=3, **TINY)
+    returns = [e["mean_return"] for e in result["evaluations"]]
+    best = result["best"]
+    assert best["selection_mean_return"] == max(returns)
+    assert best["frames"] == result["evaluations"][returns.index(max(returns))]["frames"]
+
+
+def test_the_kept_policy_has_the_weights_of_its_evaluation_not_the_latest():
+    actor, best = torch.nn.Linear(2, 1), sac.BestPolicy()
+    best.offer(actor, {"frames": 100, "mean_return": 5.0})
+    kept_weight = actor.weight.detach().clone()
+    with torch.no_grad():
+        actor.weight.add_(1.0)
+    assert not best.offer(actor, {"frames": 200, "mean_return": 4.0})
+    torch.testing.assert_close(best.policy(actor).weight, kept_weight)
+    torch.testing.assert_close(actor.weight, kept_weight + 1.0)  # the trained actor is left as it is
+
+
+def test_the_kept_best_is_re_evaluated_on_episodes_seeded_apart_from_the_selection(monkeypatch):
+    eval_seeds = []
+
+    def recording_make_env(env_id, seed, policy_keys=("observation",), num_envs=0):
+        if num_envs:
+            eval_seeds.append(seed)
+        return make_env(env_id, seed, policy_keys, num_envs)
+
+    make_env = sac.make_env
+    monkeypatch.setattr(sac, "make_env", recording_make_env)
+    result = sac.train(seed=3, **TINY)
+    assert eval_seeds == [3 + sac.SELECTION_SEED_OFFSET, 3 + sac.REEVALUATION_SEED_OFFSET]
+    assert result["best"]["eval_seed"] == 3 + sac.REEVALUATION_SEED_OFFSET
+    assert set(result["best"]) >= {"frames", "selection_mean_return", "mean_return", "success_rate"}
+
+
+def test_the_command_line_writes_the_result_file_and_the_kept_weights(tmp_path):
+    out, weights = tmp_path / "run.json", tmp_path / "best.pt"
     sac.main(["--frames", "200", "--frames-per-batch", "100", "--init-random-frames", "100", "--hidden", "16",
               "--batch-size", "16", "--eval-every", "200", "--eval-episodes", "2", "--eval-max-steps", "20", "--no-bonus",
-              "--threshold", "90", "--output", str(out)])
+              "--threshold", "90", "--output", str(out), "--best-output", str(weights)])
     result = json.loads(out.read_text())
     assert result["settings"]["bonus"] is False
     assert result["final"]["frames"] == 200
     assert result["frames_to_threshold"] is None  # 20 greedy steps never reach the flag
+    assert result["best"]["frames"] == 200
+    actor, _ = sac.make_sac(sac.make_env("MountainCarContinuous-v0", 0), "observation", (16,))
+    actor.load_state_dict(torch.load(weights))
 
 
 @pytest.mark.parametrize("flag, value, message", [
@@ -101,3 +139,36 @@ def test_the_summary_counts_runs_at_the_threshold_with_a_wilson_interval(tmp_pat
     assert result["bonus"]["wilson_95"] == [0.208, 0.939]
     assert result["nobonus"]["solved"] == 0
     assert (tmp_path / "mcc_summary.json").exists()
+
+
+def test_the_summary_counts_kept_best_policies_whose_re_evaluation_reaches_the_threshold(tmp_path):
+    summary = load_script(ROOT / "examples" / "sac_summary.py")
+
+    def run(seed, final, kept):
+        evaluations = [{"frames": 5000, "mean_return": final}]
+        return {"settings": {"seed": seed}, "evaluations": evaluations, "final": evaluations[-1],
+                "best": {"frames": 5000, "selection_mean_return": final, "mean_return": kept}}
+
+    for seed, (final, kept) in enumerate([(89.0, 92.0), (95.0, 89.5), (91.0, 90.0)]):
+        (tmp_path / f"mcc40k_bonus_seed{seed}.json").write_text(json.dumps(run(seed, final, kept)))
+        (tmp_path / f"mcc40k_nobonus_seed{seed}.json").write_text(json.dumps(run(seed, 0.0, 0.0)))
+    result = summary.main([str(tmp_path), "--prefix", "mcc40k", "--threshold", "90", "--seeds", "0", "1"])
+    assert result["bonus"]["seeds"] == [0, 1]
+    assert result["bonus"]["solved"] == 1
+    assert result["bonus"]["kept_best"]["solved"] == 1  # seed 0's kept policy, not seed 1's
+    assert result["bonus"]["kept_best"]["re_evaluated"] == [92.0, 89.5]
+    assert result["nobonus"]["kept_best"]["solved"] == 0
+
+
+def test_the_summary_pools_the_final_episodes_of_a_success_rate(tmp_path):
+    summary = load_script(ROOT / "examples" / "sac_summary.py")
+    for arm, rates in (("bonus", [0.85, 0.35]), ("nobonus", [0.0, 0.1])):
+        for seed, rate in enumerate(rates):
+            evaluations = [{"frames": 20000, "mean_return": 0.0, "success_rate": rate}]
+            run = {"settings": {"seed": seed, "eval_episodes": 100}, "evaluations": evaluations,
+                   "final": evaluations[-1]}
+            (tmp_path / f"maze_{arm}_seed{seed}.json").write_text(json.dumps(run))
+    result = summary.main([str(tmp_path), "--prefix", "maze", "--metric", "success_rate", "--threshold", "0.5"])
+    assert result["bonus"]["final_episodes"]["successes"] == 120
+    assert result["bonus"]["final_episodes"]["episodes"] == 200
+    assert result["nobonus"]["final_episodes"]["successes"] == 10
