@@ -26,7 +26,7 @@ from torchrl_novelty.app.checkpoint import CheckpointError
 from torchrl_novelty.app.config import ConfigError, reward_mode_ignores
 from torchrl_novelty.app.rundir import SEEDS_FILE, saved_overrides
 from torchrl_novelty.app.signals import StopRequest
-from torchrl_novelty.app.train import NonFiniteError, train, train_seeds
+from torchrl_novelty.app.train import NonFiniteError, SeedsFailed, train, train_seeds
 
 log = logging.getLogger("run")
 
@@ -125,7 +125,7 @@ def main(cfg: DictConfig) -> float:
             many = cfg.get("seeds") is not None or (resumed is not None and (resumed / SEEDS_FILE).is_file())
             summaries = (train_seeds if many else _train_one)(
                 cfg, output_dir, budget=budget_overrides(cfg, overrides), overrides=task_overrides, stop=stop)
-        except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
+        except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError, SeedsFailed) as err:
             print(f"error: {err}", file=sys.stderr)
             if sweep and not (serial and stop.requested):
                 raise JobError(str(err)) from None

@@ -31,6 +31,15 @@ def test_basic_multirun_gives_each_job_its_own_dir_named_by_its_overrides(tmp_pa
     assert names[0].endswith("seed=0") and names[1].endswith("seed=1") and "env=cartpole" in names[0]
 
 
+def test_a_sweep_packs_seeds_into_jobs_of_several_agents_each(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = run_app("-m", *FAST, "seeds=[0,1],'${range:2,4}'", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    jobs = sorted(p for p in sweep.iterdir() if p.is_dir())
+    assert [sorted(json.loads(p.read_text())["seed"] for p in job.glob("seed_*/summary.json")) for job in jobs] == [
+        [0, 1], [2, 3]]
+
+
 def test_a_job_with_a_bad_config_fails_alone_and_the_sweep_runs_the_others(tmp_path):
     sweep = tmp_path / "sweep"
     result = run_app("-m", *TINY, "budget.max_episodes=1", "env=gym,cartpole", f"hydra.sweep.dir={sweep}", cwd=tmp_path)

@@ -10,7 +10,7 @@ from torchrl_novelty.analysis.runs import collect_runs
 from torchrl_novelty.app.callbacks import Callback
 from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.app.rundir import SEEDS_FILE, read_summary, saved_overrides, seed_dir
-from torchrl_novelty.app.train import NonFiniteError, train, train_seeds
+from torchrl_novelty.app.train import SeedsFailed, train, train_seeds
 
 #: Per-seed outputs that do not hold wall times: the same file for the same run.
 SAME_FILES = ("metrics.csv", "greedy_eval.csv")
@@ -78,7 +78,7 @@ class PoisonSeed(Callback):
 
 
 def test_a_diverging_seed_stops_alone_and_the_others_train_on(tiny_cfg, tmp_path):
-    with pytest.raises(NonFiniteError, match=r"^seed 1: non-finite .* at frame 16 .*seed_1/last.pt$"):
+    with pytest.raises(SeedsFailed, match=r"^seed 1: non-finite .* at frame 16 .*seed_1/last.pt$"):
         train_seeds(tiny_cfg("budget.max_episodes=2", "seeds=[0,1,2]"), tmp_path, callbacks=[PoisonSeed(1)])
     outcomes = {seed: read_summary(seed_dir(tmp_path, seed))["stop_reason"] for seed in (0, 1, 2)}
     assert outcomes == {0: "max_episodes", 1: "non_finite", 2: "max_episodes"}
@@ -138,3 +138,20 @@ def test_run_py_trains_a_list_of_seeds_in_one_process(tmp_path):
     for seed in (0, 1):
         summary = json.loads((tmp_path / "out" / f"seed_{seed}" / "summary.json").read_text())
         assert (summary["seed"], summary["episodes"]) == (seed, 1)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_seeds_train_on_a_gpu_the_same_alone_and_together(tiny_cfg, tmp_path):
+    train(tiny_cfg(*BUDGET, "device=cuda", "seed=1"), tmp_path / "alone")
+    summaries = train_seeds(tiny_cfg(*BUDGET, "device=cuda", "seeds=[0,1]"), tmp_path / "two")
+    assert [summary["episodes"] for summary in summaries] == [3, 3]
+    assert _files(seed_dir(tmp_path / "two", 1)) == _files(tmp_path / "alone")
+
+
+def test_a_seed_that_cannot_start_fails_alone(tiny_cfg, tmp_path):
+    from torchrl_novelty.app.rundir import run_dir_lock
+
+    seed_dir(tmp_path, 1).mkdir(parents=True)
+    with run_dir_lock(seed_dir(tmp_path, 1)), pytest.raises(SeedsFailed, match=r"^seed 1: .*in use"):
+        train_seeds(tiny_cfg("budget.max_episodes=1", "seeds=[0,1,2]"), tmp_path)
+    assert [read_summary(seed_dir(tmp_path, seed)) is not None for seed in (0, 1, 2)] == [True, False, True]

@@ -27,9 +27,14 @@ from torchrl_novelty.app.rundir import SEEDS_FILE, read_seeds, seed_dir, seed_ov
 from torchrl_novelty.app.signals import StopRequest
 from torchrl_novelty.app.trainer import Trainer
 
-__all__ = ["NonFiniteError", "Progress", "train", "train_seeds"]
+__all__ = ["NonFiniteError", "Progress", "SeedsFailed", "train", "train_seeds"]
 
 log = logging.getLogger(__name__)
+
+class SeedsFailed(RuntimeError):
+    """Some seeds of a list failed alone (diverged, or could not start) while the others trained; the message
+    names each, with its one-line error."""
+
 
 def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfig, dict]:
     checkpoint = load_checkpoint(run_dir / "last.pt")
@@ -111,8 +116,9 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
         ``None`` for a seed a stop request kept from starting: a resume starts it).
 
     Raises:
-        NonFiniteError: once every other seed has finished, naming each seed that diverged.
-        ConfigError, CheckpointError: as :func:`train`, for the first seed they concern.
+        ConfigError: a config value is invalid (before anything is built).
+        SeedsFailed: once the others have finished, naming each seed that diverged or could not start
+            (a checkpoint that does not fit, a run dir in use), with its one-line error.
     """
     run_dir, budget = Path(run_dir), budget or {}
     resume = cfg.get("resume")
@@ -160,7 +166,7 @@ def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Cal
         trainer = Trainer(specs, [*default_callbacks(stop, many=len(specs) > 1), *callbacks], slots, stop)
         summaries = trainer.fit()
     if len(specs) == 1 and trainer.errors:
-        raise NonFiniteError(trainer.errors[0])
+        raise trainer.errors[0]
     if trainer.errors:  # once the others have finished
-        raise NonFiniteError("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
+        raise SeedsFailed("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
     return summaries

@@ -19,6 +19,8 @@ from typing import Any
 
 from torchrl_novelty.app.agent import Agent, NonFiniteError, RunSpec, open_agent
 from torchrl_novelty.app.callbacks import Callback
+from torchrl_novelty.app.checkpoint import CheckpointError
+from torchrl_novelty.app.config import ConfigError
 from torchrl_novelty.app.rundir import run_dir_lock
 from torchrl_novelty.app.signals import StopRequest
 from torchrl_novelty.modules import NonFiniteActionValues
@@ -47,14 +49,16 @@ class Trainer:
     def __init__(self, runs: Iterable[RunSpec], callbacks: Sequence[Callback], slots: int | None = None,
                  stop: StopRequest | None = None) -> None:
         self.runs, self.callbacks, self.slots, self.stop = list(runs), list(callbacks), slots, stop
-        self.errors: dict[int, str] = {}
+        self.errors: dict[int, Exception] = {}
 
     def fit(self) -> list[dict[str, Any]]:
         """Trains every run to its stop; returns their summaries in the order of the runs (``None`` for a
         run a stop request kept from starting).
 
-        A diverged agent's summary has ``stop_reason`` ``non_finite``; its error is logged and kept
-        in :attr:`errors` (by the run's index).
+        A run that fails alone is logged and its error kept in :attr:`errors` (by the run's index): a
+        diverged agent (a :class:`~torchrl_novelty.app.agent.NonFiniteError`; its summary has
+        ``stop_reason`` ``non_finite``), or a run that could not start (a bad checkpoint, a run dir in
+        use: its summary is ``None``). The others train on.
         """
         summaries: list[dict[str, Any] | None] = [None] * len(self.runs)
         waiting = list(enumerate(self.runs))
@@ -65,7 +69,11 @@ class Trainer:
                     waiting.clear()
                 while waiting and len(active) < (self.slots or len(self.runs)):
                     index, spec = waiting.pop(0)
-                    opened = self._open(spec)
+                    try:
+                        opened = self._open(spec)
+                    except (ConfigError, CheckpointError, FileNotFoundError, NonFiniteError) as err:
+                        self._failed(index, spec, err)
+                        continue
                     if isinstance(opened, dict):  # resumed, and already finished
                         summaries[index] = opened
                     else:
@@ -77,13 +85,16 @@ class Trainer:
                         active.remove(entry)
                         summaries[index] = self._finish(agent, claim)
                         if agent.error:
-                            self.errors[index] = agent.error
-                            log.error("%s: %s", agent.run_dir, agent.error)
+                            self._failed(index, agent, NonFiniteError(agent.error))
         finally:
             for _, agent, claim in active:  # aborted (an exception, a second Ctrl-C): closed, not saved
                 with claim:
                     self._close(agent)
         return summaries
+
+    def _failed(self, index: int, run: RunSpec | Agent, err: Exception) -> None:
+        self.errors[index] = err
+        log.error("%s: %s", run.run_dir, err)
 
     def _open(self, spec: RunSpec) -> tuple[Agent, ExitStack] | dict[str, Any]:
         claim = ExitStack()
