@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
              f"{args.frames} frames per seed; median of {args.repeats}, interleaved; build time included. "
              "Per core: seed-frames/s divided by the torch threads.", ""]
     impls = [("plain", 1), ("one", 1), *(("seeds", n) for n in args.n)]
-    names = ["plain loop", "ours, one seed", *(f"ours, {n} seeds" for n in args.n)]
+    names = ["plain loop", "ours, one seed", *(f"ours, {n} seeds in one process" for n in args.n)]
     for threads in args.threads:
         lines += [f"## {threads} torch thread(s)", "",
                   "| env | reward | " + " | ".join(names) + " | best N / plain |",
