@@ -1,6 +1,7 @@
 """The Trainer: a list of seeds in one process, each run the same as alone, streamed through its slots."""
 
 import json
+import time
 
 import pytest
 import torch
@@ -155,3 +156,11 @@ def test_a_seed_that_cannot_start_fails_alone(tiny_cfg, tmp_path):
     with run_dir_lock(seed_dir(tmp_path, 1)), pytest.raises(SeedsFailed, match=r"^seed 1: .*in use"):
         train_seeds(tiny_cfg("budget.max_episodes=1", "seeds=[0,1,2]"), tmp_path)
     assert [read_summary(seed_dir(tmp_path, seed)) is not None for seed in (0, 1, 2)] == [True, False, True]
+
+
+def test_each_seed_counts_only_its_own_turns_as_its_wall_time(tiny_cfg, tmp_path):
+    start = time.perf_counter()
+    summaries = train_seeds(tiny_cfg("budget.max_episodes=2", "seeds=[0,1,2]"), tmp_path)
+    elapsed = time.perf_counter() - start
+    assert all(summary["wall_time"] > 0 for summary in summaries)
+    assert sum(summary["wall_time"] for summary in summaries) <= elapsed  # turns do not overlap

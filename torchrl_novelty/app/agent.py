@@ -114,7 +114,8 @@ class Agent:
             self._stored_keys.append(("next", "intrinsic_reward"))
         self._episode_losses: dict[str, list[float]] = {"loss_dqn": [], "loss_novelty": []}
         self._random_state = _random_state(cfg.device)
-        self._start, self._wall_before = time.perf_counter(), progress.wall_time
+        self._trained_seconds = progress.wall_time  # its earlier sessions', then its own turns in this one
+        self._turn_start: float | None = None
         self.summary: dict[str, Any] | None = None
         self.error: str | None = None
 
@@ -128,11 +129,15 @@ class Agent:
 
     @contextmanager
     def own_random_state(self) -> Iterator[None]:
-        """Runs the block with this agent's generators (torch, ``random``, numpy), kept for its next step."""
+        """Runs the block as this agent's turn: with its generators (torch, ``random``, numpy), kept for its
+        next step, and its time counted as this run's (:meth:`wall_time`)."""
         _set_random_state(self._random_state)
+        self._turn_start = time.perf_counter()
         try:
             yield
         finally:
+            self._trained_seconds = self.wall_time()
+            self._turn_start = None
             self._random_state = _random_state(self.cfg.device)
 
     # The steps of the paper's algorithm, in the order the Trainer calls them.
@@ -210,8 +215,10 @@ class Agent:
         return row
 
     def wall_time(self) -> float:
-        """Seconds this run has trained, its earlier sessions included."""
-        return self._wall_before + time.perf_counter() - self._start
+        """Seconds this run has trained, its earlier sessions included: its own turns only, so that agents
+        sharing a process each count their own time (and a run's frames/s is its own)."""
+        turn = time.perf_counter() - self._turn_start if self._turn_start is not None else 0.0
+        return self._trained_seconds + turn
 
     def diverged(self, err: Exception) -> None:
         """Stops the run on a NaN or inf: ``err`` is a :class:`NonFiniteError`, or the actor's refusal to act."""
