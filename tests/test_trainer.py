@@ -87,7 +87,7 @@ def test_a_diverging_seed_stops_alone_and_the_others_train_on(tiny_cfg, tmp_path
     assert _files(seed_dir(tmp_path, 2)) == _files(tmp_path / "alone")
 
 
-def test_a_stop_request_saves_every_seed_and_resume_continues_each_exactly(tiny_cfg, tmp_path, monkeypatch):
+def test_a_stop_request_saves_every_seed_and_resume_continues_each_exactly(tiny_cfg, tmp_path, monkeypatch, caplog):
     import torchrl_novelty.app.train as train_module
 
     cfg = ("budget.max_episodes=4", "eval.every=30", "eval.episodes=2", "seeds=[0,1,2]", "slots=2")
@@ -108,6 +108,8 @@ def test_a_stop_request_saves_every_seed_and_resume_continues_each_exactly(tiny_
     monkeypatch.undo()
     assert [summary["stop_reason"] for summary in cut[:2]] == ["interrupted", "interrupted"]
     assert cut[2] is None and not seed_dir(tmp_path / "cut", 2).exists()  # its slot never opened
+    hints = [line for line in caplog.text.splitlines() if "resume" in line and "with `python run.py" in line]
+    assert len(hints) == 1 and hints[0].endswith(f"run.py resume={tmp_path / 'cut'}`")  # the list's dir, once
     resumed = train_seeds(tiny_cfg(f"resume={tmp_path / 'cut'}"), tmp_path / "ignored")
     assert [summary["episodes"] for summary in resumed] == [4, 4, 4]
     for seed in (0, 1, 2):

@@ -151,7 +151,15 @@ class StopRule(Callback):
 
 class Checkpoints(Callback):
     """Saves ``last.pt`` every ``logger.checkpoint_every`` episodes and when the run stops (without the replay
-    buffer once its stop rule ended it: it will not continue)."""
+    buffer once its stop rule ended it: it will not continue).
+
+    Args:
+        resume_hint: log the command that resumes an interrupted run (off for the seeds of a list, whose
+            whole dir is resumed at once).
+    """
+
+    def __init__(self, resume_hint: bool = True) -> None:
+        self.resume_hint = resume_hint
 
     def on_episode_end(self, agent: Agent, row: dict[str, Any]) -> None:
         every = agent.cfg.logger.checkpoint_every
@@ -160,7 +168,7 @@ class Checkpoints(Callback):
 
     def on_agent_end(self, agent: Agent) -> None:
         agent.save_last(with_buffer=agent.progress.stop_reason not in GOAL_STOPS)  # a budget stop can continue
-        if agent.progress.stop_reason == StopReason.INTERRUPTED:
+        if self.resume_hint and agent.progress.stop_reason == StopReason.INTERRUPTED:
             log.warning("interrupted: resume with `python run.py %s`", resume_override(agent.run_dir))
 
 
@@ -174,4 +182,5 @@ class GreedyEvaluation(Callback):
 def default_callbacks(stop: StopRequest, many: bool = False) -> list[Callback]:
     """What every run does: log, show progress (a bar per seed when ``many``), apply the stop rule,
     checkpoint, evaluate."""
-    return [MetricsLog(), ProgressBar(labelled=many), StopRule(stop), Checkpoints(), GreedyEvaluation()]
+    return [MetricsLog(), ProgressBar(labelled=many), StopRule(stop), Checkpoints(resume_hint=not many),
+            GreedyEvaluation()]

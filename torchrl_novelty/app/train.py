@@ -23,8 +23,10 @@ from torchrl_novelty.app.agent import NonFiniteError, RunSpec
 from torchrl_novelty.app.callbacks import Callback, default_callbacks
 from torchrl_novelty.app.checkpoint import Progress, load_checkpoint
 from torchrl_novelty.app.config import ConfigError, validate
+from torchrl_novelty.app.overrides import resume_override
 from torchrl_novelty.app.rundir import SEEDS_FILE, read_seeds, seed_dir, seed_overrides, write_seeds
 from torchrl_novelty.app.signals import StopRequest
+from torchrl_novelty.app.stops import StopReason
 from torchrl_novelty.app.trainer import Trainer
 
 __all__ = ["NonFiniteError", "Progress", "SeedsFailed", "train", "train_seeds"]
@@ -139,7 +141,10 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
         one.seed, one.seeds, one.slots = seed, None, None
         one.resume = "auto" if cfg.resume else None
         specs.append(_run_spec(one, seed_dir(run_dir, seed), budget, seed_overrides(overrides or [], seed)))
-    return _fit(specs, stop, callbacks, slots=cfg.slots)
+    summaries = _fit(specs, stop, callbacks, slots=cfg.slots)
+    if any(summary is None or summary["stop_reason"] == StopReason.INTERRUPTED for summary in summaries):
+        log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(run_dir))
+    return summaries
 
 
 def _run_spec(cfg: DictConfig, run_dir: Path, budget: Mapping[str, Any], overrides: Sequence[str] | None) -> RunSpec:
