@@ -5,9 +5,12 @@ detector, Q-network, optimizers, schedule, counters, metrics and greedy evaluati
 steps of the paper's algorithm on it: collect, store, learn, finish episodes. The Trainer calls the
 steps; the callbacks (:mod:`~torchrl_novelty.app.callbacks`) log, save and stop.
 
-Agents trained side by side in one process stay independent: each has its own generators of torch,
-``random`` and numpy, swapped in around each of its steps (:meth:`Agent.own_random_state`), so a
-seed's ``metrics.csv`` is the same file alone or beside others.
+Agents trained side by side in one process stay independent: each has its own generators of torch
+and ``random``, swapped in around each of its steps (:meth:`Agent.own_random_state`), so a seed's
+``metrics.csv`` is the same file alone or beside others (tested). numpy's global generator is
+seeded before an agent is built and not swapped: the loop draws nothing from it (a resumed run, which
+does not restore it, writes the same file as an uninterrupted one), and swapping it would cost about
+0.1 ms a frame.
 """
 
 from __future__ import annotations
@@ -129,7 +132,7 @@ class Agent:
 
     @contextmanager
     def own_random_state(self) -> Iterator[None]:
-        """Runs the block as this agent's turn: with its generators (torch, ``random``, numpy), kept for its
+        """Runs the block as this agent's turn: with its generators (torch, ``random``), kept for its
         next step, and its time counted as this run's (:meth:`wall_time`)."""
         _set_random_state(self._random_state)
         self._turn_start = time.perf_counter()
@@ -272,7 +275,7 @@ def finished_episodes(parts: Components, batch: TensorDictBase, frames_before: i
 
 
 def _random_state(device: str) -> dict[str, Any]:
-    state = {"torch": torch.get_rng_state(), "python": random.getstate(), "numpy": np.random.get_state()}
+    state = {"torch": torch.get_rng_state(), "python": random.getstate()}
     if torch.device(device).type == "cuda":
         state["cuda"] = torch.cuda.get_rng_state(device)
     return state
@@ -281,7 +284,6 @@ def _random_state(device: str) -> dict[str, Any]:
 def _set_random_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
     if "cuda" in state:
         torch.cuda.set_rng_state(state["cuda"])
 
