@@ -94,7 +94,7 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     if cfg.get("seeds") is not None:
         raise ConfigError(f"seeds={list(cfg.seeds)}: train() trains one seed (cfg.seed); use train_seeds()")
     spec = _run_spec(cfg, Path(run_dir), budget or {}, overrides)
-    (summary,) = _fit([spec], stop, callbacks, slots=None)
+    (summary,) = _fit([spec], stop, callbacks, slots=None, many=False)
     return summary
 
 
@@ -141,7 +141,7 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
         one.seed, one.seeds, one.slots = seed, None, None
         one.resume = "auto" if cfg.resume else None
         specs.append(_run_spec(one, seed_dir(run_dir, seed), budget, seed_overrides(overrides or [], seed)))
-    summaries = _fit(specs, stop, callbacks, slots=cfg.slots)
+    summaries = _fit(specs, stop, callbacks, slots=cfg.slots, many=True)
     if any(summary is None or summary["stop_reason"] == StopReason.INTERRUPTED for summary in summaries):
         log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(run_dir))
     return summaries
@@ -162,15 +162,15 @@ def _run_spec(cfg: DictConfig, run_dir: Path, budget: Mapping[str, Any], overrid
     return RunSpec(cfg, run_dir, checkpoint, overrides)
 
 
-def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Callback],
-         slots: int | None) -> list[dict[str, Any]]:
+def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Callback], slots: int | None,
+         many: bool) -> list[dict[str, Any]]:
     torch.set_num_threads(specs[0].cfg.threads)
     # The stop request spans the final checkpoints: a repeated SIGTERM cannot kill a save, and a handler
     # installed before (submitit's requeue on SIGUSR2, which exits) runs only once the runs are saved.
     with nullcontext(stop) if stop is not None else StopRequest() as stop:
-        trainer = Trainer(specs, [*default_callbacks(stop, many=len(specs) > 1), *callbacks], slots, stop)
+        trainer = Trainer(specs, [*default_callbacks(stop, many=many), *callbacks], slots, stop)
         summaries = trainer.fit()
-    if len(specs) == 1 and trainer.errors:
+    if not many and trainer.errors:
         raise trainer.errors[0]
     if trainer.errors:  # once the others have finished
         raise SeedsFailed("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
