@@ -21,6 +21,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import InterpolationResolutionError
 
 from torchrl_novelty.app.checkpoint import CheckpointError
 from torchrl_novelty.app.config import ConfigError, reward_mode_ignores
@@ -112,7 +113,15 @@ def main(cfg: DictConfig) -> float:
     """
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines break the progress bar
     sweep = HydraConfig.get().mode == RunMode.MULTIRUN
-    task_overrides = list(HydraConfig.get().overrides.task)
+    try:
+        task_overrides = list(HydraConfig.get().overrides.task)  # resolves ${range:...} in them
+        cfg.get("seeds")
+    except InterpolationResolutionError as err:  # a resolver's own message, without OmegaConf's preamble
+        message = str(err).split("while resolving interpolation: ", 1)[-1].splitlines()[0]
+        print(f"error: {message}", file=sys.stderr)
+        if sweep:
+            raise JobError(message) from None
+        sys.exit(1)
     overrides = OverridesParser.create().parse_overrides(task_overrides)
     output_dir = Path(HydraConfig.get().runtime.output_dir)
     resumed = warn_of_ignored_overrides(cfg, overrides, output_dir)

@@ -166,3 +166,29 @@ def test_each_seed_counts_only_its_own_turns_as_its_wall_time(tiny_cfg, tmp_path
     elapsed = time.perf_counter() - start
     assert all(summary["wall_time"] > 0 for summary in summaries)
     assert sum(summary["wall_time"] for summary in summaries) <= elapsed  # turns do not overlap
+
+
+def test_a_seed_is_resumed_from_what_its_dir_holds_when_its_slot_opens(tiny_cfg, tmp_path, monkeypatch):
+    import torchrl_novelty.app.train as train_module
+
+    class StopAtOnce(train_module.StopRequest):
+        requested = property(lambda self: True, lambda self, value: None)
+
+    monkeypatch.setattr(train_module, "StopRequest", StopAtOnce)
+    cfg = ("budget.max_episodes=2", "seeds=[0,1]", "slots=1")
+    assert train_seeds(tiny_cfg(*cfg), tmp_path)[1] is None  # seed 1 never started
+    monkeypatch.undo()
+    finished = {}
+
+    class SeedOneFinishesElsewhere(Callback):  # as another process resuming the same list would
+        def on_agent_end(self, agent):
+            if agent.seed == 0:
+                finished.update(train(tiny_cfg("budget.max_episodes=2", "seed=1"), seed_dir(tmp_path, 1)))
+
+    resumed = train_seeds(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored", callbacks=[SeedOneFinishesElsewhere()])
+    assert finished and resumed[1] == finished  # read when its slot opened, not retrained over
+
+
+def test_a_logger_with_one_run_per_process_is_refused_for_a_list(tiny_cfg, tmp_path):
+    with pytest.raises(ConfigError, match="logger.backend=mlflow keeps one run per process, and seeds trains several"):
+        train_seeds(tiny_cfg("seeds=[0,1]", "logger.backend=mlflow"), tmp_path)

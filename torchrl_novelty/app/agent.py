@@ -18,9 +18,9 @@ from __future__ import annotations
 import logging
 import random
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ from torchrl_novelty.app.episodes import check_one_write_per_frame, episode_obse
 from torchrl_novelty.app.greedy_eval import GreedyEvaluator, greedy_summary
 from torchrl_novelty.app.metrics import MetricsWriter, cpu_model
 from torchrl_novelty.app.provenance import provenance
+from torchrl_novelty.app.resume import run_config
 from torchrl_novelty.app.rundir import (RUN_DIR_FORMAT, buffer_dir, continuation_problem, discard_earlier_outputs,
                                         read_summary, save_overrides, save_resumable, write_summary)
 from torchrl_novelty.app.stops import FINISHED_STOPS, GOAL_STOPS, StopReason, budget_left
@@ -53,14 +54,21 @@ class NonFiniteError(RuntimeError):
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run for the Trainer: its config (one seed), its dir, and on resume its ``last.pt``.
+    """One run for the Trainer, as planned: what its dir holds is read when the Trainer opens it, under its lock.
 
-    ``overrides``: the command-line overrides that made ``cfg``, saved in a fresh run's ``overrides.yaml``.
+    Attributes:
+        cfg: its config (one seed), validated.
+        run_dir: where it trains.
+        resume: ``None`` (fresh), ``"auto"`` (continue ``run_dir``'s ``last.pt`` if there is one, else
+            fresh) or ``"required"`` (continue it); see :func:`~torchrl_novelty.app.resume.run_config`.
+        budget: on resume, the ``budget`` keys that replace the run's own.
+        overrides: the command-line overrides that made ``cfg``, saved in a fresh run's ``overrides.yaml``.
     """
 
     cfg: DictConfig
     run_dir: Path
-    checkpoint: dict | None = None
+    resume: str | None = None
+    budget: Mapping[str, Any] = field(default_factory=dict)
     overrides: Sequence[str] | None = None
 
 
@@ -92,9 +100,9 @@ class Agent:
     ``config_yaml``; after the run, ``summary`` and, when it diverged, ``error``.
     """
 
-    def __init__(self, spec: RunSpec, progress: Progress, parts: Components, collector: Collector) -> None:
-        cfg, checkpoint = spec.cfg, spec.checkpoint
-        self.cfg, self.run_dir, self.parts, self.progress = cfg, spec.run_dir, parts, progress
+    def __init__(self, cfg: DictConfig, run_dir: Path, checkpoint: dict | None, progress: Progress, parts: Components,
+                 collector: Collector) -> None:
+        self.cfg, self.run_dir, self.parts, self.progress = cfg, run_dir, parts, progress
         self._collector, self._frames = collector, iter(collector)
         self.config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
         (self.run_dir / "config.yaml").write_text(self.config_yaml)
@@ -241,7 +249,7 @@ class Agent:
 
     def write_summary(self) -> dict[str, Any]:
         self.summary = run_summary(self.cfg, self.run_dir, self.parts.threshold, self.progress,
-                                   self.evaluator.state_dict())
+                                   self.evaluator.state_dict(), self.error)
         return self.summary
 
     def close(self) -> None:
@@ -277,7 +285,7 @@ def finished_episodes(parts: Components, batch: TensorDictBase, frames_before: i
 def _random_state(device: str) -> dict[str, Any]:
     state = {"torch": torch.get_rng_state(), "python": random.getstate()}
     if torch.device(device).type == "cuda":
-        state["cuda"] = torch.cuda.get_rng_state(device)
+        state["cuda"], state["device"] = torch.cuda.get_rng_state(device), device
     return state
 
 
@@ -285,11 +293,11 @@ def _set_random_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     random.setstate(state["python"])
     if "cuda" in state:
-        torch.cuda.set_rng_state(state["cuda"])
+        torch.cuda.set_rng_state(state["cuda"], state["device"])
 
 
 def open_agent(spec: RunSpec) -> Agent | dict[str, Any]:
-    """Builds the run ``spec`` describes (restored from its checkpoint on resume) and claims its run dir.
+    """Builds the run ``spec`` describes (restored from its checkpoint on resume); the caller holds its dir's lock.
 
     Returns:
         the :class:`Agent`, ready to step; or, for a resumed run its stop rule or budget had already
@@ -299,7 +307,8 @@ def open_agent(spec: RunSpec) -> Agent | dict[str, Any]:
         NonFiniteError: on resume, the run had diverged.
         ConfigError, CheckpointError: the checkpoint cannot continue under ``spec.cfg``.
     """
-    cfg, run_dir, checkpoint = spec.cfg, spec.run_dir, spec.checkpoint
+    run_dir = spec.run_dir
+    cfg, checkpoint = run_config(spec.cfg, run_dir, spec.resume, spec.budget)
     progress = Progress(**checkpoint["progress"]) if checkpoint else Progress()
     if progress.stop_reason == StopReason.NON_FINITE:  # what it diverged from is not a state to go on from
         raise NonFiniteError(f"{run_dir} diverged at frame {progress.frames} (stop_reason non_finite); there is "
@@ -336,7 +345,7 @@ def open_agent(spec: RunSpec) -> Agent | dict[str, Any]:
     discard_earlier_outputs(run_dir, continuing=checkpoint is not None)
     if spec.overrides is not None and checkpoint is None:
         save_overrides(run_dir, spec.overrides)
-    return Agent(spec, progress, parts, collector)
+    return Agent(cfg, run_dir, checkpoint, progress, parts, collector)
 
 
 def _restore(parts: Components, checkpoint: dict, run_dir: Path, progress: Progress) -> None:
@@ -361,8 +370,9 @@ def _restore(parts: Components, checkpoint: dict, run_dir: Path, progress: Progr
 
 
 def run_summary(cfg: DictConfig, run_dir: Path, threshold: float, progress: Progress,
-                evaluation: dict[str, Any] | None) -> dict[str, Any]:
-    """Writes and returns ``summary.json``: the outcome of the run, its budget's use, the machine and provenance."""
+                evaluation: dict[str, Any] | None, error: str | None = None) -> dict[str, Any]:
+    """Writes and returns ``summary.json``: the outcome of the run, its budget's use, the machine and provenance
+    (and for a diverged run, ``error``: its one-line error)."""
     summary = {
         # the paper's success: a first win within the budget (stop=greedy_solved trains on past it)
         "solved": progress.first_win_frames is not None,
@@ -380,6 +390,7 @@ def run_summary(cfg: DictConfig, run_dir: Path, threshold: float, progress: Prog
         "machine": cpu_model(),
         "env": cfg.env.id, "reward": cfg.reward.mode, "timing": cfg.timing.name, "seed": cfg.seed,
         "format": RUN_DIR_FORMAT, "provenance": provenance(cfg.threads),
+        **({"error": error} if error is not None else {}),
     }
     write_summary(run_dir, summary)
     return summary

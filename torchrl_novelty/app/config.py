@@ -26,6 +26,8 @@ TARGET_INITS = ("copy", "independent")
 PRECISIONS = ("fp32", "bf16", "bf16_large")
 #: logger backend -> the package it needs
 LOGGERS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb", "mlflow": "mlflow", "none": None}
+#: Logger backends whose library holds one active run per process (wandb.init, mlflow.start_run).
+ONE_RUN_PER_PROCESS = ("wandb", "mlflow")
 #: What ``OmegaConf.select(cfg, key, default=ABSENT)`` returns for a key ``cfg`` lacks (a key may hold None).
 ABSENT = object()
 
@@ -124,6 +126,9 @@ def validate(cfg: DictConfig) -> None:
                                                    and all(0 <= seed < 2**32 for seed in v)),
              "null or a non-empty list of distinct integers in [0, 2**32 - 1]")
     _require(cfg, "slots", lambda v: v is None or v >= 1, "null or an integer >= 1")
+    if _get(cfg, "seeds") is not None and _get(cfg, "logger.backend") in ONE_RUN_PER_PROCESS:
+        raise ConfigError(f"logger.backend={cfg.logger.backend} keeps one run per process, and seeds trains several: "
+                          f"use one of {', '.join(b for b in LOGGERS if b not in ONE_RUN_PER_PROCESS)}")
     _require(cfg, "threads", lambda v: v >= 1, "an integer >= 1")
     gpus = torch.cuda.device_count()  # 0 where torch has no CUDA or sees no GPU
     _require(cfg, "device", lambda v: _is_device(v, gpus),

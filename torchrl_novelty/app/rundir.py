@@ -319,6 +319,9 @@ def read_seeds(run_dir: str | Path) -> tuple[DictConfig, list[str]]:
     """The config and the overrides a list of seeds in ``run_dir`` was started with (:func:`write_seeds`)."""
     path = Path(run_dir) / SEEDS_FILE
     if not path.is_file():
-        raise CheckpointError(f"resume: {run_dir} holds neither a last.pt nor a {SEEDS_FILE} (a list of seeds' dir)")
+        if (Path(run_dir) / LAST_FILE).is_file():
+            raise CheckpointError(f"resume: {run_dir} is one run's dir (it holds a {LAST_FILE}, no {SEEDS_FILE}): "
+                                  "resume it without seeds")
+        raise CheckpointError(f"resume: {run_dir} holds neither a {LAST_FILE} nor a {SEEDS_FILE} (a list of seeds' dir)")
     saved = OmegaConf.load(path)
     return saved.config, list(saved.overrides)

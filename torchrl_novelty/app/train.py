@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from torchrl_novelty.app.agent import NonFiniteError, RunSpec
 from torchrl_novelty.app.callbacks import Callback, default_callbacks
-from torchrl_novelty.app.checkpoint import Progress, load_checkpoint
+from torchrl_novelty.app.checkpoint import Progress
 from torchrl_novelty.app.config import ConfigError, validate
 from torchrl_novelty.app.overrides import resume_override
+from torchrl_novelty.app.resume import apply_budget
 from torchrl_novelty.app.rundir import SEEDS_FILE, read_seeds, seed_dir, seed_overrides, write_seeds
 from torchrl_novelty.app.signals import StopRequest
 from torchrl_novelty.app.stops import StopReason
@@ -36,23 +37,6 @@ log = logging.getLogger(__name__)
 class SeedsFailed(RuntimeError):
     """Some seeds of a list failed alone (diverged, or could not start) while the others trained; the message
     names each, with its one-line error."""
-
-
-def _resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfig, dict]:
-    checkpoint = load_checkpoint(run_dir / "last.pt")
-    if checkpoint.get("kind") != "training":
-        raise ConfigError(f"resume: {run_dir / 'last.pt'} is not a resumable training checkpoint")
-    saved = OmegaConf.create(checkpoint["config"])
-    saved.resume = None
-    _apply_budget(saved, budget)
-    return saved, checkpoint
-
-
-def _apply_budget(cfg: DictConfig, budget: Mapping[str, Any]) -> None:
-    for key, value in budget.items():
-        if key not in cfg.budget:
-            raise ConfigError(f"resume: unknown budget key {key!r}; valid: {', '.join(cfg.budget)}")
-        cfg.budget[key] = value
 
 
 def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None = None,
@@ -93,8 +77,13 @@ def train(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] | None
     """
     if cfg.get("seeds") is not None:
         raise ConfigError(f"seeds={list(cfg.seeds)}: train() trains one seed (cfg.seed); use train_seeds()")
-    spec = _run_spec(cfg, Path(run_dir), budget or {}, overrides)
-    (summary,) = _fit([spec], stop, callbacks, slots=None, many=False)
+    run_dir, resume = Path(run_dir), cfg.get("resume")
+    if resume not in (None, "auto"):
+        run_dir, resume = Path(resume), "required"
+    else:
+        validate(cfg)  # a resumed run is checked with the config it was started with, once its dir is locked
+    (summary,) = _fit([RunSpec(cfg, run_dir, resume, budget or {}, overrides)], stop, callbacks, slots=None,
+                      many=False)
     return summary
 
 
@@ -127,7 +116,7 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
     if resume not in (None, "auto") or (resume == "auto" and (run_dir / SEEDS_FILE).is_file()):
         run_dir = Path(resume) if resume != "auto" else run_dir
         cfg, overrides = read_seeds(run_dir)
-        _apply_budget(cfg, budget)
+        apply_budget(cfg, budget)
         cfg.resume = "auto"
         log.info("resuming the seeds of %s with the config they were started with", run_dir)
     if cfg.get("seeds") is None:
@@ -138,40 +127,25 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
     specs = []
     for seed in cfg.seeds:
         one = cfg.copy()
-        one.seed, one.seeds, one.slots = seed, None, None
-        one.resume = "auto" if cfg.resume else None
-        specs.append(_run_spec(one, seed_dir(run_dir, seed), budget, seed_overrides(overrides or [], seed)))
-    summaries = _fit(specs, stop, callbacks, slots=cfg.slots, many=True)
-    if any(summary is None or summary["stop_reason"] == StopReason.INTERRUPTED for summary in summaries):
-        log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(run_dir))
-    return summaries
-
-
-def _run_spec(cfg: DictConfig, run_dir: Path, budget: Mapping[str, Any], overrides: Sequence[str] | None) -> RunSpec:
-    """The run ``cfg`` describes in ``run_dir``: fresh, or resumed with the config it was started with."""
-    checkpoint = None
-    resume = cfg.get("resume")
-    if resume == "auto":
-        resume = run_dir if (run_dir / "last.pt").is_file() else None
-    if resume:
-        run_dir = Path(resume)
-        cfg, checkpoint = _resumed_config(run_dir, budget)
-        log.info("resuming %s with the config it was started with (overrides other than budget.* are ignored)",
-                 run_dir)
-    validate(cfg)
-    return RunSpec(cfg, run_dir, checkpoint, overrides)
+        one.seed, one.seeds, one.slots, one.resume = seed, None, None, None
+        specs.append(RunSpec(one, seed_dir(run_dir, seed), "auto" if cfg.resume else None, budget,
+                             seed_overrides(overrides or [], seed)))
+    return _fit(specs, stop, callbacks, slots=cfg.slots, many=True, list_dir=run_dir)
 
 
 def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Callback], slots: int | None,
-         many: bool) -> list[dict[str, Any]]:
+         many: bool, list_dir: Path | None = None) -> list[dict[str, Any]]:
     torch.set_num_threads(specs[0].cfg.threads)
     # The stop request spans the final checkpoints: a repeated SIGTERM cannot kill a save, and a handler
     # installed before (submitit's requeue on SIGUSR2, which exits) runs only once the runs are saved.
     with nullcontext(stop) if stop is not None else StopRequest() as stop:
-        trainer = Trainer(specs, [*default_callbacks(stop, many=many), *callbacks], slots, stop)
+        # a list starts no further seed once a stop is requested; a single run trains to its episode's end
+        trainer = Trainer(specs, [*default_callbacks(stop, many=many), *callbacks], slots, stop if many else None)
         summaries = trainer.fit()
     if not many and trainer.errors:
         raise trainer.errors[0]
+    if many and any(summary is None or summary["stop_reason"] == StopReason.INTERRUPTED for summary in summaries):
+        log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(list_dir))
     if trainer.errors:  # once the others have finished
         raise SeedsFailed("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
     return summaries

@@ -7,7 +7,7 @@ soft-update the target (with the temperature annealed per frame), and at an epis
 rule. Logging, the progress bar, the stop rule, checkpoints and evaluation are callbacks
 (:mod:`~torchrl_novelty.app.callbacks`). An agent that stops (solved, out of budget, interrupted,
 diverged) leaves its slot to the next run of the list; a diverged one stops alone, its error in its
-own ``summary.json`` and log line, while the others train on.
+own ``summary.json`` (``error``) and a log line, while the others train on.
 """
 
 from __future__ import annotations
@@ -94,7 +94,8 @@ class Trainer:
 
     def _failed(self, index: int, run: RunSpec | Agent, err: Exception) -> None:
         self.errors[index] = err
-        log.error("%s: %s", run.run_dir, err)
+        if len(self.runs) > 1:  # a single run's error is its caller's to report
+            log.error("%s: %s", run.run_dir, err)
 
     def _open(self, spec: RunSpec) -> tuple[Agent, ExitStack] | dict[str, Any]:
         claim = ExitStack()
@@ -104,8 +105,12 @@ class Trainer:
             opened = open_agent(spec)
             if isinstance(opened, dict):
                 return opened
-            with opened.own_random_state():
-                self._call("on_agent_start", opened)
+            try:
+                with opened.own_random_state():
+                    self._call("on_agent_start", opened)
+            except BaseException:
+                self._close(opened)
+                raise
             return opened, claim.pop_all()
 
     def _step(self, agent: Agent) -> None:
