@@ -332,6 +332,7 @@ def open_agent(spec: RunSpec) -> Agent | dict[str, Any]:
                           f"past the budget given (max_episodes={cfg.budget.max_episodes}, "
                           f"max_frames={cfg.budget.max_frames})")
     progress.stop_reason = None
+    torch.set_num_threads(cfg.threads)  # the run's own: a resumed run keeps the config it was started with
     _seed(cfg.seed)
     parts = build(cfg, first_episode=progress.episode)
     # The batch is copied into the buffer at once, so the collector may reuse one tensordict.

@@ -16,7 +16,6 @@ from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
-import torch
 from omegaconf import DictConfig
 
 from torchrl_novelty.app.agent import NonFiniteError, RunSpec
@@ -135,7 +134,6 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
 
 def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Callback], slots: int | None,
          many: bool, list_dir: Path | None = None) -> list[dict[str, Any]]:
-    torch.set_num_threads(specs[0].cfg.threads)
     # The stop request spans the final checkpoints: a repeated SIGTERM cannot kill a save, and a handler
     # installed before (submitit's requeue on SIGUSR2, which exits) runs only once the runs are saved.
     with nullcontext(stop) if stop is not None else StopRequest() as stop:
@@ -144,7 +142,9 @@ def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Cal
         summaries = trainer.fit()
     if not many and trainer.errors:
         raise trainer.errors[0]
-    if many and any(summary is None or summary["stop_reason"] == StopReason.INTERRUPTED for summary in summaries):
+    unfinished = [summary is None and index not in trainer.errors or summary is not None
+                  and summary["stop_reason"] == StopReason.INTERRUPTED for index, summary in enumerate(summaries)]
+    if many and any(unfinished):
         log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(list_dir))
     if trainer.errors:  # once the others have finished
         raise SeedsFailed("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
