@@ -80,4 +80,4 @@ def test_docs_python_examples_run(capsys):
     for block in blocks:
         exec(compile(block, "docs", "exec"), {})
     out = [line for line in capsys.readouterr().out.splitlines() if "[torchrl]" not in line]
-    assert out == ["torch.Size([100, 1])", "torch.Size([32, 1])"]
+    assert out == ["torch.Size([100, 1])", "torch.Size([32, 1])", "{0: 2, 1: 2}"]
