@@ -142,9 +142,9 @@ def _fit(specs: list[RunSpec], stop: StopRequest | None, callbacks: Sequence[Cal
         summaries = trainer.fit()
     if not many and trainer.errors:
         raise trainer.errors[0]
-    unfinished = [summary is None and index not in trainer.errors or summary is not None
-                  and summary["stop_reason"] == StopReason.INTERRUPTED for index, summary in enumerate(summaries)]
-    if many and any(unfinished):
+    interrupted = [index for index, summary in enumerate(summaries) if index not in trainer.errors
+                   and (summary is None or summary["stop_reason"] == StopReason.INTERRUPTED)]  # None: never started
+    if many and interrupted:
         log.warning("interrupted: resume the seeds with `python run.py %s`", resume_override(list_dir))
     if trainer.errors:  # once the others have finished
         raise SeedsFailed("; ".join(f"seed {specs[index].cfg.seed}: {error}" for index, error in trainer.errors.items()))
