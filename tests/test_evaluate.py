@@ -58,7 +58,7 @@ def test_cached_evaluation_plays_once_and_keeps_the_result_without_returns(tmp_p
     (tmp_path / "winner.pt").unlink()  # a clone without checkpoints: the cache as it is, or nothing
     assert evaluate_module.cached_evaluation(tmp_path, episodes=100)["episodes"] == 3
     assert evaluate_module.cached_evaluation(tmp_path / "elsewhere") is None
-    with pytest.raises(ValueError, match="temperature must be None \\(greedy\\) or 'winning'; got 0.5"):
+    with pytest.raises(ValueError, match="temperature must be None \\(greedy\\) or 'winning' for the winner; got 0.5"):
         evaluate_module.cached_evaluation(tmp_path, temperature=0.5)
 
 

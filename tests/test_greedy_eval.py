@@ -72,6 +72,22 @@ def test_a_row_per_evaluation_and_best_pt_plays_back_its_mean(tmp_path):
     assert evaluate(tmp_path / BEST_FILE, episodes=2)["episodes"] == 2  # held-out episodes by default
 
 
+def test_best_pt_is_evaluated_once_on_fresh_episodes_and_cached_beside_it(tmp_path):
+    from torchrl_novelty.app.evaluate import cached_evaluation
+    from torchrl_novelty.app.rundir import EVAL_BEST_FILE
+
+    train(_cartpole("budget.max_episodes=6", *EVAL), tmp_path)
+    fresh = cached_evaluation(tmp_path, episodes=3, policy="best")
+    assert fresh == {k: v for k, v in evaluate(tmp_path / BEST_FILE, episodes=3).items() if k != "returns"} | \
+        {"best_sha256": fresh["best_sha256"]}  # evaluate's held-out seeds, not the selection's
+    assert fresh["checkpoint"].endswith(BEST_FILE) and (tmp_path / EVAL_BEST_FILE).is_file()
+    assert not (tmp_path / "eval.json").exists()  # the winner's cache is apart
+    (tmp_path / BEST_FILE).unlink()  # a clone without checkpoints reads the cache as it is
+    assert cached_evaluation(tmp_path, episodes=100, policy="best") == fresh
+    with pytest.raises(ValueError, match="temperature must be None \\(greedy\\) for the best; got 'winning'"):
+        cached_evaluation(tmp_path, temperature="winning", policy="best")
+
+
 def test_a_killed_run_with_evaluation_resumes_as_if_never_stopped(tmp_path):
     cfg = _cartpole("budget.max_episodes=8", "logger.checkpoint_every=3", "eval.every=20", "eval.episodes=2")
     whole = train(cfg, tmp_path / "whole")

@@ -152,3 +152,18 @@ def test_greedy_solved_stands_beside_success_with_its_interval_and_frames(tmp_pa
 def test_runs_without_evaluation_during_training_show_no_greedy_solved_share(tmp_path):
     write_run(tmp_path, "a", {"seed": 0}, run_summary(True, 100, 10_000, -100.0))
     assert "| 1/1 = 100% [21, 100] | 98% (matched) | – |" in _row(write_report([tmp_path], None))
+
+
+def test_best_pt_evaluations_show_beside_the_winners_and_count_above_the_threshold(tmp_path):
+    import json
+
+    def greedy(seed, best_mean):
+        summary = {**run_summary(True, 40, 4000, -100.0), "greedy_solved": best_mean > -110, "greedy_solved_frames": 4000}
+        path = write_run(tmp_path, f"s{seed}", {"seed": seed}, summary)
+        (path / "eval_best.json").write_text(json.dumps({"mean": best_mean, "above_threshold": best_mean > -110}))
+
+    greedy(0, -100.0)
+    greedy(1, -130.0)
+    write_run(tmp_path, "s2", {"seed": 2}, run_summary(True, 10, 900, -100.0))  # no evaluation during training
+    assert _row(write_report([tmp_path], None)).endswith("| – | -115.0 ± 15.0; 1/2 above |")
+    assert _row(write_report([tmp_path / "s2"], None)).endswith("| – | – |")

@@ -7,8 +7,8 @@ rate with a 95% Wilson interval, beside it the share of runs whose greedy evalua
 training went above the threshold (greedy-solved, likewise), episodes and frames to solve and
 frames to greedy-solved (median and IQR), the
 winning score (mean ± std over solved runs, as the paper reports it), the wall time, and
-optionally a greedy evaluation of every winner; a second table gives the training speed
-per machine (``summary.json``'s ``machine``). Runs without a ``summary.json`` are listed
+optionally a greedy evaluation of every winner and of every ``best.pt`` on fresh episodes; a
+second table gives the training speed per machine (``summary.json``'s ``machine``). Runs without a ``summary.json`` are listed
 as running or died; the report works on partial sweeps. ``--curves DIR`` also draws each
 env's learning curves (needs the ``[analysis]`` extra).
 """
@@ -129,11 +129,8 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     # runs that evaluated greedily during training (eval.every); the others have no greedy_solved to count
     evaluated = [r for r in finished if r.summary.get("greedy_solved") is not None]
     greedy_solved = [r for r in evaluated if r.summary["greedy_solved"]]
-    evaluations = [e for e in (cached_evaluation(r.path, episodes) for r in solved) if e is not None]
-    greedy = "–"
-    if evaluations:
-        above = sum(e["above_threshold"] for e in evaluations)
-        greedy = f"{_mean_std([e['mean'] for e in evaluations], 1)}; {above}/{len(evaluations)} above"
+    greedy = _evaluations([cached_evaluation(r.path, episodes) for r in solved])
+    best = _evaluations([cached_evaluation(r.path, episodes, policy="best") for r in evaluated])
     # the paper measured the autoencoder with the intrinsic reward only
     detector = OmegaConf.select(runs[0].config, "novelty.name", default="autoencoder")
     paper = PAPER.get(env) if reward == "intrinsic" and detector == "autoencoder" else None
@@ -152,8 +149,22 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
         _median_iqr([_first_win(r.summary, "frames") for r in solved]),
         _median_iqr([r.summary["greedy_solved_frames"] for r in greedy_solved]),
         _median_iqr([r.summary["wall_time"] for r in finished]),
-        greedy + " |",
+        greedy, best + " |",
     ])
+
+
+def _evaluations(results: list[dict | None]) -> str:
+    """Greedy evaluations of a group's policies: the mean ± std of their means and how many are above the
+    threshold; ``–`` without any (no checkpoint and no cache).
+
+    Example:
+        >>> _evaluations([{"mean": -100.0, "above_threshold": True}, None, {"mean": -120.0, "above_threshold": False}])
+        '-110.0 ± 10.0; 1/2 above'
+    """
+    played = [result for result in results if result is not None]
+    if not played:
+        return "–"
+    return f"{_mean_std([e['mean'] for e in played], 1)}; {sum(e['above_threshold'] for e in played)}/{len(played)} above"
 
 
 def _speed_by_machine(records: list[RunRecord]) -> list[str]:
@@ -207,7 +218,7 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
     Args:
         roots: run dirs, or directories holding them (searched recursively).
         out: the markdown file to write, or ``None``.
-        evaluate_episodes: greedy episodes per winner (0: only cached evaluations are shown).
+        evaluate_episodes: greedy episodes per winner and per ``best.pt`` (0: only cached evaluations are shown).
         curves: a directory for one learning-curve PNG per env, linked from the report.
         title: the report's heading.
 
@@ -228,7 +239,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "(below our interval), matched (inside it) or short (above it); not compared where the runs",
         "stopped at another threshold than the paper's. Greedy solved: of the runs that evaluated the greedy",
         "policy during training (`eval.every`; – for runs without), those with an evaluation whose mean was",
-        "above the threshold (95% Wilson interval), and the frames to that evaluation (median [IQR]).",
+        "above the threshold (95% Wilson interval), and the frames to that evaluation (median [IQR]); greedy eval",
+        "of best.pt: the best of those evaluations' policies played greedily on episodes its selection never saw.",
         "",
         f"Regenerate: `python -m torchrl_novelty.analysis.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
@@ -236,8 +248,8 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "",
         "| env | reward | timing | other overrides | budget | success (ours) | success (paper) | greedy solved (ours) "
         "| score (ours) | score (paper) | episodes to solve | frames to solve | frames to greedy solved "
-        "| wall s per run | greedy eval of winners |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| wall s per run | greedy eval of winners | greedy eval of best.pt |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (env, reward, timing, extra), runs in sorted(groups.items()):
         lines.append(_group_row(env, reward, timing, extra, runs, evaluate_episodes))
@@ -261,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m torchrl_novelty.analysis.report", description=__doc__.splitlines()[0])
     parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or directories holding them (a multirun dir)")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
-    parser.add_argument("--evaluate", type=int, default=0, help="greedy episodes per winner (0: none)")
+    parser.add_argument("--evaluate", type=int, default=0,
+                        help="greedy episodes per winner and per best.pt (0: only cached evaluations)")
     parser.add_argument("--curves", type=Path, default=None, help="directory for learning-curve PNGs ([analysis] extra)")
     parser.add_argument("--title", default=TITLE, help="the report's heading")
     args = parser.parse_args(argv)

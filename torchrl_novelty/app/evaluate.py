@@ -24,7 +24,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_novelty.app.builders import make_actor
 from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
-from torchrl_novelty.app.rundir import cached_beside, find_checkpoint
+from torchrl_novelty.app.rundir import (BEST_FILE, EVAL_BEST_FILE, EVAL_FILE, EVAL_WINNING_FILE, WINNER_FILE, cached_beside,
+                                        find_checkpoint)
 from torchrl_novelty.checks import check_positive_int
 from torchrl_novelty.app.envs import env_threshold, make_env
 from torchrl_novelty.modules import BoltzmannExploration, DuelingQValueActor
@@ -102,42 +103,52 @@ def load_actor(checkpoint: dict[str, Any], env: EnvBase) -> DuelingQValueActor:
     return actor
 
 
-def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str | None = None) -> dict[str, Any] | None:
-    """:func:`evaluate` of a run's ``winner.pt``, cached next to it without the per-episode returns.
+def cached_evaluation(run_dir: str | Path, episodes: int = 100, temperature: str | None = None,
+                      policy: str = "winner") -> dict[str, Any] | None:
+    """:func:`evaluate` of a run's ``winner.pt`` (or ``best.pt``), cached next to it without the per-episode returns.
 
-    The greedy evaluation is cached in ``eval.json``, the one at the winning
-    temperature in ``eval_winning.json``. A cache of at least ``episodes``
-    episodes, of this ``winner.pt`` (its ``winner_sha256``; not the winner of an
-    earlier run in the dir), is reused; ``episodes=0`` only reads the cache. Without a
-    ``winner.pt`` (an unsolved run, or a clone without checkpoints) the cache is
-    returned as it is.
+    The greedy evaluation of the winner is cached in ``eval.json``, the one at the winning
+    temperature in ``eval_winning.json``, the greedy one of ``best.pt`` (the best greedy policy
+    of the evaluations during training, played here on episodes its selection never saw) in
+    ``eval_best.json``. A cache of at least ``episodes`` episodes, of this very checkpoint (its
+    SHA-256; not the checkpoint of an earlier run in the dir), is reused; ``episodes=0`` only reads
+    the cache. Without the checkpoint (an unsolved run, a run without evaluations, or a clone
+    without checkpoints) the cache is returned as it is.
 
     Args:
         run_dir: a run dir.
         episodes: evaluation episodes to play when the cache has fewer.
-        temperature: ``None`` (greedy) or ``"winning"``.
+        temperature: ``None`` (greedy) or ``"winning"`` (the winner only).
+        policy: ``"winner"`` (``winner.pt``) or ``"best"`` (``best.pt``).
 
     Returns:
         the result of :func:`evaluate` less ``returns``, or ``None`` when there
-        is neither a cache nor a winner.
+        is neither a cache nor a checkpoint.
 
     Examples:
         >>> import tempfile
         >>> from torchrl_novelty.app.evaluate import cached_evaluation
         >>> cached_evaluation(tempfile.mkdtemp()) is None  # no winner, no cache
         True
+        >>> cached_evaluation(tempfile.mkdtemp(), policy="last")
+        Traceback (most recent call last):
+        ...
+        ValueError: policy must be 'winner' or 'best'; got 'last'
     """
-    if temperature not in (None, "winning"):
-        raise ValueError(f"temperature must be None (greedy) or 'winning'; got {temperature!r}")
+    if policy not in ("winner", "best"):
+        raise ValueError(f"policy must be 'winner' or 'best'; got {policy!r}")
+    allowed = "None (greedy) or 'winning'" if policy == "winner" else "None (greedy)"
+    if temperature not in (None, "winning") or (policy == "best" and temperature is not None):
+        raise ValueError(f"temperature must be {allowed} for the {policy}; got {temperature!r}")
     run_dir = Path(run_dir)
-    cache = run_dir / ("eval.json" if temperature is None else "eval_winning.json")
-    winner = run_dir / "winner.pt"
+    checkpoint = run_dir / (WINNER_FILE if policy == "winner" else BEST_FILE)
+    cache = run_dir / (EVAL_BEST_FILE if policy == "best" else EVAL_FILE if temperature is None else EVAL_WINNING_FILE)
 
     def play() -> dict[str, Any]:
-        played = evaluate(winner, episodes=episodes, temperature=temperature)
+        played = evaluate(checkpoint, episodes=episodes, temperature=temperature)
         return {k: v for k, v in played.items() if k != "returns"}
 
-    return cached_beside(winner, cache, "winner_sha256",
+    return cached_beside(checkpoint, cache, f"{policy}_sha256",
                          lambda cached: episodes <= 0 or (cached["episodes"] >= episodes and "success_rate" in cached),
                          play if episodes > 0 else None)
 

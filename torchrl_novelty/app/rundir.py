@@ -5,7 +5,7 @@ overrides it was started with), ``metrics.csv`` and ``timing.csv`` (a row per ep
 ``logs/`` (the configured logger's files), ``winner.pt`` (the first winning policy),
 ``last.pt`` with the ``buffer-*/`` directory it names (resumable), with evaluation during training
 ``greedy_eval.csv`` (a row per greedy evaluation) and ``best.pt`` (the best greedy policy), the cached evaluations
-``eval.json`` / ``eval_winning.json`` (named by their checkpoint's SHA-256) and, once the run
+``eval.json`` / ``eval_winning.json`` / ``eval_best.json`` (named by their checkpoint's SHA-256) and, once the run
 ends, a one-line ``summary.json``. ``.lock`` holds the dir for the process training there.
 
 A list of seeds trained in one process (``seeds=[...]``) writes one such run dir per seed,
@@ -34,7 +34,7 @@ from torchrl.data import ReplayBuffer
 
 from torchrl_novelty.app.checkpoint import CheckpointError, Progress, load_checkpoint, save_checkpoint
 
-__all__ = ["BEST_FILE", "CONFIG_FILE", "EVAL_FILE", "GREEDY_EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
+__all__ = ["BEST_FILE", "CONFIG_FILE", "EVAL_BEST_FILE", "EVAL_FILE", "GREEDY_EVAL_FILE", "EVAL_WINNING_FILE", "LAST_FILE", "METRICS_FILE", "OVERRIDES_FILE",
            "RUN_DIR_FORMAT", "SEEDS_FILE", "SUMMARY_FILE", "TIMING_FILE", "WINNER_FILE", "RunDirInUse", "buffer_dir", "buffer_dirs", "cached_beside",
            "checkpoint_sha256", "continuation_problem", "discard_earlier_outputs", "find_checkpoint", "read_seeds",
            "read_summary", "run_dir_lock", "save_overrides", "save_resumable", "saved_overrides", "seed_dir",
@@ -53,6 +53,7 @@ LAST_FILE = "last.pt"
 WINNER_FILE = "winner.pt"
 EVAL_FILE = "eval.json"
 EVAL_WINNING_FILE = "eval_winning.json"
+EVAL_BEST_FILE = "eval_best.json"
 #: A row per greedy evaluation during training (``eval.every``).
 GREEDY_EVAL_FILE = "greedy_eval.csv"
 #: The policy of the best greedy evaluation so far, loadable like ``winner.pt``.
@@ -235,7 +236,7 @@ def discard_earlier_outputs(run_dir: str | os.PathLike, continuing: bool) -> Non
     """
     run_dir = Path(run_dir)
     names = (SUMMARY_FILE,) if continuing else (SUMMARY_FILE, WINNER_FILE, LAST_FILE, BEST_FILE, GREEDY_EVAL_FILE,
-                                                 EVAL_FILE, EVAL_WINNING_FILE, OVERRIDES_FILE)
+                                                 EVAL_FILE, EVAL_WINNING_FILE, EVAL_BEST_FILE, OVERRIDES_FILE)
     for name in names:
         (run_dir / name).unlink(missing_ok=True)
     if not continuing:
