@@ -2,6 +2,7 @@ site_name: torchrl_novelty
 site_description: Autoencoder novelty detection as an intrinsic reward, for TorchRL (Kubovčik et al., Sensors 2023)
 strict: true
 docs_dir: docs
+exclude_docs: hooks/   # the API reference's Griffe extension, not a page
 theme:
   name: mkdocs
 nav:
@@ -31,6 +32,7 @@ plugins:
             show_root_heading: true
             members_order: source
             filters: ["!^_"]
+            extensions: [docs/hooks/sphinx_roles.py]   # Sphinx roles in the docstrings read as code
 validation:
   links:
     # the pages link to result files outside docs/ (../benchmarks/results/...), which the site does

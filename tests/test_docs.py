@@ -46,7 +46,21 @@ def test_docs_build_strictly(tmp_path):
     result = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
                             cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "torchrl_novelty.transforms.NoveltyReward" in (tmp_path / "api" / "index.html").read_text()
+    api = (tmp_path / "api" / "index.html").read_text()
+    assert "torchrl_novelty.transforms.NoveltyReward" in api
+    assert ":class:`" not in api and ":func:`" not in api and "<code>Trainer</code>" in api  # roles read as code
+    assert not (tmp_path / "hooks").exists()
+
+
+def test_sphinx_roles_read_as_code_in_the_api_reference():
+    sys.path.insert(0, str(ROOT / "docs" / "hooks"))
+    try:
+        from sphinx_roles import plain_roles
+    finally:
+        sys.path.remove(str(ROOT / "docs" / "hooks"))
+    assert plain_roles(":data:`~torchrl_novelty.app.rundir.RUN_DIR_FORMAT` = :mod:`torchrl_novelty.app`") == \
+        "`RUN_DIR_FORMAT` = `torchrl_novelty.app`"
+    assert plain_roles("no role, ``code``") == "no role, ``code``"
 
 
 def test_readme_fits_one_screen():
