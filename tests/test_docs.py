@@ -53,11 +53,12 @@ def test_docs_build_strictly(tmp_path):
 
 
 def test_sphinx_roles_read_as_code_in_the_api_reference():
-    sys.path.insert(0, str(ROOT / "docs" / "hooks"))
-    try:
-        from sphinx_roles import plain_roles
-    finally:
-        sys.path.remove(str(ROOT / "docs" / "hooks"))
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sphinx_roles", ROOT / "docs" / "hooks" / "sphinx_roles.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    plain_roles = module.plain_roles
     assert plain_roles(":data:`~torchrl_novelty.app.rundir.RUN_DIR_FORMAT` = :mod:`torchrl_novelty.app`") == \
         "`RUN_DIR_FORMAT` = `torchrl_novelty.app`"
     assert plain_roles("no role, ``code``") == "no role, ``code``"
