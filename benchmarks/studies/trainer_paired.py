@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import shlex
 from pathlib import Path
 
 from benchmarks.common import RESULTS
 from benchmarks.studies.same_seeds import paired
 from torchrl_novelty.analysis.report import wilson_interval
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs
+from torchrl_novelty.app.rundir import OVERRIDES_FILE, saved_overrides
 
 OUT = RESULTS / "trainer_paired.md"
 
@@ -76,9 +78,10 @@ def section(committed_dir: Path, trainer_dir: Path) -> list[str]:
     committed = {record.seed: record for record in collect_runs([committed_dir])}
     trained = {record.seed: record for record in collect_runs([trainer_dir])}
     seeds = sorted(seed for seed in trained if seed in committed)
+    launch = " ".join(map(shlex.quote, saved_overrides(trainer_dir))) if (trainer_dir / OVERRIDES_FILE).is_file() else "?"
     lines = [f"## {committed_dir.name}", "",
-             f"Committed: `{committed_dir}`; the Trainer's: `{trainer_dir}`. Episodes (frames) to solve; the "
-             "columns compared on the episodes both runs hold.", "",
+             f"Committed: `{committed_dir}`; the Trainer's: `{trainer_dir}`, trained by `python run.py {launch}`. "
+             "Episodes (frames) to solve; the columns compared on the episodes both runs hold.", "",
              "| seed | committed | Trainer | episodes compared | training columns the same | "
              f"`{DIAGNOSTIC}` the same |", "|---|---|---|---|---|---|"]
     identical = 0

@@ -15,7 +15,7 @@ from typing import Any
 
 from torchrl_novelty.app.metrics import cpu_model
 
-__all__ = ["git_state", "provenance"]
+__all__ = ["LOADED_FROM", "git_state", "provenance"]
 
 
 def git_state(tree: str | Path | None = None) -> tuple[str | None, bool | None]:
@@ -50,8 +50,13 @@ def _version(package: str) -> str | None:
         return None
 
 
+#: The commit and dirty flag of the checkout when this process imported the app: the code it trains
+#: with, whatever is checked out by the time a long run, or the last of a list of seeds, ends.
+LOADED_FROM = git_state()
+
+
 def provenance(threads: int) -> dict[str, Any]:
-    """The versions, commit and machine a run trains with, as ``summary.json`` records them.
+    """The versions, commit (:data:`LOADED_FROM`) and machine a run trains with, as ``summary.json`` records them.
 
     Args:
         threads: the torch threads the run trains on (``threads`` in the config).
@@ -61,7 +66,7 @@ def provenance(threads: int) -> dict[str, Any]:
         >>> sorted(record)
         ['commit', 'cpu', 'dirty', 'python', 'tensordict', 'threads', 'torch', 'torchrl', 'torchrl_novelty']
     """
-    commit, dirty = git_state()
+    commit, dirty = LOADED_FROM
     return {
         "torchrl_novelty": _version("torchrl_novelty"), "commit": commit, "dirty": dirty,
         "torch": _version("torch"), "torchrl": _version("torchrl"), "tensordict": _version("tensordict"),
