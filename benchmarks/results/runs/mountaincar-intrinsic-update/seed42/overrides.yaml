@@ -1,0 +1,6 @@
+- env=mountaincar
+- reward=intrinsic
+- timing=update
+- logger.progress=false
+- logger.backend=none
+- seed=42
