@@ -60,6 +60,8 @@ logger:
 eval:                 # greedy evaluation during training, on its own env and seeds: training is unchanged by it
   every: 10000        # env frames between evaluations; null: none
   episodes: 10        # greedy episodes per evaluation
+  confirm_episodes: 100   # an evaluation above the threshold makes the run greedy-solved only if as many more
+                          # held-out greedy episodes (gymnasium's 100) average above it too; null: it alone does
 
 hydra:
   job:

@@ -117,6 +117,7 @@ def _refusal(*overrides: str) -> ConfigError:
     ("logger.backend=paper", r"^logger.backend must be one of csv, tensorboard, wandb, mlflow, none; got 'paper'$"),
     ("eval.every=0", r"^eval.every must be null or an integer >= 1; got 0$"),
     ("eval.episodes=0", r"^eval.episodes must be an integer >= 1; got 0$"),
+    ("eval.confirm_episodes=0", r"^eval.confirm_episodes must be null or an integer >= 1; got 0$"),
     ("stop=forever", r"^stop must be one of first_win, greedy_solved; got 'forever'$"),
     ("stop=greedy_solved eval.every=null",
      r"^stop=greedy_solved needs greedy evaluations to stop on: set eval.every \(got null\)$"),

@@ -130,6 +130,45 @@ def test_greedy_solved_trains_past_the_first_win_until_a_greedy_mean_is_above_th
     assert again == summary
 
 
+def test_an_evaluation_above_the_threshold_is_confirmed_on_fresh_starts_before_it_counts(tmp_path, monkeypatch):
+    import torchrl_novelty.app.greedy_eval as greedy_eval_module
+
+    played = []
+
+    def returns(actor, env, episodes):  # the 2-episode evaluations pass; the 5-episode confirmations only from frame 120
+        played.append(episodes)
+        passing = episodes == 2 or len(played) >= 5
+        return [10.0 if passing else 5.0] * episodes
+
+    monkeypatch.setattr(greedy_eval_module, "greedy_returns", returns)
+    overrides = ["env=gym", "env.id=CartPole-v1", "env.threshold=8", *TINY, "eval.every=30", "eval.episodes=2",
+                 "stop=greedy_solved"]
+    summary = train(make_config(*overrides, "eval.confirm_episodes=5"), tmp_path)
+    # frames 30 and 60: evaluation above 8, confirmation below; frame 90: both above
+    assert played == [2, 5, 2, 5, 2, 5] and summary["greedy_confirmations"] == 3
+    assert summary["greedy_solved_frames"] == summary["frames"] == 90 and summary["greedy_solved_confirmed_mean"] == 10
+    assert [float(r["mean"]) for r in read_metrics(tmp_path / GREEDY_EVAL_FILE)] == [10.0, 10.0, 10.0]
+    played.clear()
+    alone = train(make_config(*overrides, "eval.confirm_episodes=null"), tmp_path / "alone")
+    assert played == [2] and alone["greedy_solved_frames"] == 30 and alone["greedy_confirmations"] == 0
+
+
+def test_a_checkpoint_from_before_confirmations_resumes_without_them(tmp_path):
+    from omegaconf import OmegaConf
+
+    from torchrl_novelty.app.resume import resumed_config
+
+    train(_cartpole("budget.max_episodes=2", *EVAL), tmp_path)
+    checkpoint = load_checkpoint(tmp_path / "last.pt")
+    config = OmegaConf.create(checkpoint["config"])
+    del config.eval["confirm_episodes"]
+    save_checkpoint(tmp_path / "last.pt", {**checkpoint, "config": OmegaConf.to_yaml(config)})
+    saved, _ = resumed_config(tmp_path, {"max_episodes": 3})
+    assert saved.eval.confirm_episodes is None  # what the code did before the key existed
+    assert train(make_config("env=cartpole", *TINY, f"resume={tmp_path}"), tmp_path, budget={"max_episodes": 3})[
+        "episodes"] == 3
+
+
 def test_the_papers_stop_rule_ends_at_the_first_win_and_records_both_outcomes(tmp_path):
     cfg = make_config("env=gym", "env.id=CartPole-v1", "env.threshold=8", *TINY, "eval.every=1", "eval.episodes=2")
     summary = train(cfg, tmp_path)

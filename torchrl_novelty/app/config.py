@@ -154,6 +154,7 @@ def validate(cfg: DictConfig) -> None:
     _require(cfg, "logger.checkpoint_every", lambda v: v >= 0, "an integer >= 0")
     every = _require(cfg, "eval.every", lambda v: v is None or v >= 1, "null or an integer >= 1")
     _require(cfg, "eval.episodes", lambda v: v >= 1, "an integer >= 1")
+    _require(cfg, "eval.confirm_episodes", lambda v: v is None or v >= 1, "null or an integer >= 1")
     _require(cfg, "stop", lambda v: v in STOP_RULES, f"one of {', '.join(STOP_RULES)}")
     if cfg.stop == "greedy_solved" and every is None:
         raise ConfigError("stop=greedy_solved needs greedy evaluations to stop on: set eval.every (got null)")

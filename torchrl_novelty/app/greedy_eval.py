@@ -9,9 +9,12 @@ The generators of torch, ``random`` and numpy are restored after each evaluation
 the same with evaluation on or off: its ``metrics.csv`` is the same file.
 
 Each evaluation is a row of ``greedy_eval.csv`` and scalars of the configured logger; the policy of
-the best mean so far is kept as ``best.pt``, a policy checkpoint like ``winner.pt``. The first
-evaluation whose mean is above the threshold makes the run greedy-solved (``stop=greedy_solved``
-then ends it).
+the best mean so far is kept as ``best.pt``, a policy checkpoint like ``winner.pt``. An evaluation
+whose mean is above the threshold is confirmed on ``eval.confirm_episodes`` more greedy episodes
+(seeded from the run's seed plus :data:`CONFIRM_SEED_OFFSET`: other starts than the evaluations' and
+than ``evaluate``'s); the first confirmed one makes the run greedy-solved (``stop=greedy_solved`` then
+ends it). Ten episodes from one set of starts flatter a policy: on MountainCar, 2 of 3 policies above
+the threshold on them were below it on 100 fresh episodes.
 """
 
 from __future__ import annotations
@@ -36,12 +39,14 @@ from torchrl_novelty.app.rundir import BEST_FILE, GREEDY_EVAL_FILE
 from torchrl_novelty.modules import DuelingQValueActor
 from torchrl_novelty.transforms import NoveltyReward
 
-__all__ = ["COLUMNS", "TRAINING_EVAL_SEED_OFFSET", "GreedyEvaluator", "greedy_returns", "greedy_summary",
+__all__ = ["COLUMNS", "CONFIRM_SEED_OFFSET", "TRAINING_EVAL_SEED_OFFSET", "GreedyEvaluator", "greedy_returns", "greedy_summary",
            "rng_untouched"]
 
 #: Offset of the evaluation episodes' seeds from the run's: apart from the training episodes and from
 #: :data:`~torchrl_novelty.app.evaluate.EVAL_SEED_OFFSET`'s.
 TRAINING_EVAL_SEED_OFFSET = 2_000_003
+#: Offset of the confirmation episodes' seeds: apart from the evaluations', the training ones and ``evaluate``'s.
+CONFIRM_SEED_OFFSET = 3_000_017
 #: The columns of ``greedy_eval.csv``: the frame and the training episodes finished when it was taken,
 #: the returns' mean, std, min and max, the share of episodes above the threshold, the best mean so far.
 COLUMNS = ("frames", "episode", "mean", "std", "min", "max", "success_rate", "best_mean")
@@ -91,6 +96,8 @@ def greedy_summary(state: dict[str, Any] | None) -> dict[str, Any]:
         "greedy_evaluations": state.get("evaluations", 0),
         "greedy_solved": state.get("solved_frames") is not None if evaluated else None,
         "greedy_solved_frames": state.get("solved_frames"),
+        "greedy_confirmations": state.get("confirmations", 0),
+        "greedy_solved_confirmed_mean": state.get("confirmed_mean"),
         "best_greedy_mean": state.get("best_mean"),
         "best_greedy_frames": state.get("best_frames"),
         "eval_wall_time": state.get("wall_time", 0.0),
@@ -118,11 +125,13 @@ class GreedyEvaluator:
                  threshold: float, config_yaml: str, metrics: MetricsWriter, state: dict[str, Any] | None = None,
                  frames: int = 0) -> None:
         self.run_dir, self.actor, self.novelty, self.threshold = Path(run_dir), actor, novelty, threshold
-        self.every, self.episodes = cfg.eval.every, cfg.eval.episodes
+        self.every, self.episodes, self.confirm = cfg.eval.every, cfg.eval.episodes, cfg.eval.confirm_episodes
         self.env_id, self.seed, self.device = cfg.env.id, cfg.seed + TRAINING_EVAL_SEED_OFFSET, cfg.device
+        self.confirm_seed = cfg.seed + CONFIRM_SEED_OFFSET
         self.config_yaml, self.metrics = config_yaml, metrics
         self._state: dict[str, Any] = {"evaluations": 0, "best_mean": None, "best_frames": None,
-                                       "solved_frames": None, "best": None, "wall_time": 0.0, **(state or {})}
+                                       "solved_frames": None, "confirmations": 0, "confirmed_mean": None,
+                                       "best": None, "wall_time": 0.0, **(state or {})}
         self._table = None
         if self.every is None:  # evaluation off: nothing is played or written
             return
@@ -137,7 +146,8 @@ class GreedyEvaluator:
 
     @property
     def solved_frames(self) -> int | None:
-        """The frame of the first evaluation whose mean was above the threshold; ``None`` before (or when off)."""
+        """The frame of the first evaluation whose mean was above the threshold, confirmed (``eval.confirm_episodes``);
+        ``None`` before (or when off)."""
         return self._state["solved_frames"]
 
     def maybe_evaluate(self, frames: int, episode: int) -> None:
@@ -151,12 +161,7 @@ class GreedyEvaluator:
             return
         self._next_at = (frames // self.every + 1) * self.every
         start = time.perf_counter()
-        with rng_untouched(self.device):
-            env = make_env(self.env_id, seed=self.seed, device=self.device)
-            try:
-                returns = torch.tensor(greedy_returns(self.actor, env, self.episodes))
-            finally:
-                env.close()
+        returns = self._play(self.seed, self.episodes)
         mean = returns.mean().item()
         state = self._state
         state["evaluations"] += 1
@@ -165,7 +170,9 @@ class GreedyEvaluator:
             state["best"] = self._policy(frames, episode, mean)
             save_checkpoint(self.run_dir / BEST_FILE, state["best"])
         if state["solved_frames"] is None and mean > self.threshold:
-            state["solved_frames"] = frames
+            confirmed = mean if self.confirm is None else self._confirmed_mean(frames)
+            if confirmed > self.threshold:
+                state["solved_frames"], state["confirmed_mean"] = frames, confirmed
         row = {"frames": frames, "episode": episode, "mean": mean, "std": returns.std(unbiased=False).item(),
                "min": returns.min().item(), "max": returns.max().item(),
                "success_rate": (returns > self.threshold).float().mean().item(), "best_mean": state["best_mean"]}
@@ -173,6 +180,22 @@ class GreedyEvaluator:
         self.metrics.log_scalars({"greedy_mean": mean, "greedy_std": row["std"], "best_greedy_mean": row["best_mean"]},
                                  frames)
         state["wall_time"] += time.perf_counter() - start
+
+    def _play(self, seed: int, episodes: int) -> torch.Tensor:
+        """The returns of ``episodes`` greedy episodes on an env seeded ``seed``, every generator left as it was."""
+        with rng_untouched(self.device):
+            env = make_env(self.env_id, seed=seed, device=self.device)
+            try:
+                return torch.tensor(greedy_returns(self.actor, env, episodes))
+            finally:
+                env.close()
+
+    def _confirmed_mean(self, frames: int) -> float:
+        """The mean of ``eval.confirm_episodes`` greedy episodes on the confirmation starts, logged."""
+        mean = self._play(self.confirm_seed, self.confirm).mean().item()
+        self._state["confirmations"] += 1
+        self.metrics.log_scalars({"greedy_confirmed_mean": mean}, frames)
+        return mean
 
     def _policy(self, frames: int, episode: int, mean: float) -> dict[str, Any]:
         """``best.pt``'s payload: the actor (and reward transform) as they are now, copied."""

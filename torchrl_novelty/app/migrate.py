@@ -34,7 +34,8 @@ log = logging.getLogger(__name__)
 
 #: Keys added after runs were saved, each with the value that does what the code did before the key
 #: existed (not today's default: ``rnd`` now forgets by default, runs from before the key did not).
-LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False}
+LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False,
+                   "eval.confirm_episodes": None}
 _PROVENANCE_KEYS = ("torchrl_novelty", "commit", "dirty", "torch", "torchrl", "tensordict", "python", "cpu", "threads")
 
 

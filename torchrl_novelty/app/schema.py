@@ -129,6 +129,7 @@ class EvalConfig:
 
     every: Optional[int] = MISSING
     episodes: int = MISSING
+    confirm_episodes: Optional[int] = MISSING
 
 
 @dataclass
