@@ -1,0 +1,10 @@
+- env=mountaincar
+- stop=greedy_solved
+- budget.max_frames=60000
+- eval.every=5000
+- logger.progress=false
+- logger.backend=none
+- reward=sum
+- reward.beta=0.3
+- +experiment=update_window
+- seed=0
