@@ -192,3 +192,20 @@ def test_a_seed_is_resumed_from_what_its_dir_holds_when_its_slot_opens(tiny_cfg,
 def test_a_logger_with_one_run_per_process_is_refused_for_a_list(tiny_cfg, tmp_path):
     with pytest.raises(ConfigError, match="logger.backend=mlflow keeps one run per process, and seeds trains several"):
         train_seeds(tiny_cfg("seeds=[0,1]", "logger.backend=mlflow"), tmp_path)
+
+
+def test_a_list_started_before_a_config_key_existed_resumes_its_seeds_not_started_yet(tiny_cfg, tmp_path, monkeypatch):
+    import torchrl_novelty.app.train as train_module
+    from omegaconf import OmegaConf
+
+    class StopAtOnce(train_module.StopRequest):
+        requested = property(lambda self: True, lambda self, value: None)
+
+    monkeypatch.setattr(train_module, "StopRequest", StopAtOnce)
+    assert train_seeds(tiny_cfg(*BUDGET, "seeds=[0,1]", "slots=1"), tmp_path)[1] is None  # seed 1 never started
+    monkeypatch.undo()
+    saved = OmegaConf.load(tmp_path / SEEDS_FILE)
+    del saved.config.eval["confirm_episodes"]  # as a list launched before eval.confirm_episodes
+    OmegaConf.save(saved, tmp_path / SEEDS_FILE)
+    resumed = train_seeds(tiny_cfg(f"resume={tmp_path}"), tmp_path / "ignored")
+    assert resumed[1]["stop_reason"] == "max_episodes" and resumed[1]["greedy_confirmations"] == 0

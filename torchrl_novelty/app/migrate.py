@@ -28,7 +28,7 @@ from torchrl_novelty.app.defaults import GROUP_KEYS, compose_defaults, group_ove
 from torchrl_novelty.app.rundir import (CONFIG_FILE, OVERRIDES_FILE, RUN_DIR_FORMAT, read_summary, saved_overrides,
                                         write_summary)
 
-__all__ = ["LEGACY_DEFAULTS", "migrate", "main"]
+__all__ = ["LEGACY_DEFAULTS", "fill_legacy_keys", "migrate", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +36,25 @@ log = logging.getLogger(__name__)
 #: existed (not today's default: ``rnd`` now forgets by default, runs from before the key did not).
 LEGACY_DEFAULTS = {"agent.huber_delta": 1.0, "novelty.stats_window": None, "perf.precision": "fp32", "perf.compile": False,
                    "eval.confirm_episodes": None}
+
+
+def fill_legacy_keys(config: DictConfig) -> list[str]:
+    """Writes into ``config`` each key of :data:`LEGACY_DEFAULTS` it lacks (a config saved before the key
+    existed, in a ``last.pt`` or a list of seeds' ``seeds.yaml``), with what the code did then; returns them.
+
+    Example:
+        >>> config = OmegaConf.create({"eval": {"every": 10000, "episodes": 10}, "agent": {"huber_delta": 1.0}})
+        >>> fill_legacy_keys(config)[-1], config.eval.confirm_episodes
+        ('eval.confirm_episodes', None)
+    """
+    added = []
+    for key, value in LEGACY_DEFAULTS.items():
+        if _missing(config, key):
+            OmegaConf.update(config, key, value, force_add=True)
+            added.append(key)
+    return added
+
+
 _PROVENANCE_KEYS = ("torchrl_novelty", "commit", "dirty", "torch", "torchrl", "tensordict", "python", "cpu", "threads")
 
 
@@ -53,11 +72,7 @@ def _missing(config: DictConfig, key: str) -> bool:
 
 def _completed_config(config: DictConfig, choices: dict[str, str]) -> list[str]:
     """Writes into ``config`` the keys it lacks; returns them."""
-    added = []
-    for key, value in LEGACY_DEFAULTS.items():
-        if _missing(config, key):
-            OmegaConf.update(config, key, value, force_add=True)
-            added.append(key)
+    added = fill_legacy_keys(config)
     resolved = {group: OmegaConf.select(config, key) for group, key in GROUP_KEYS.items()}
     choices = {**choices, **{group: str(value) for group, value in resolved.items() if value is not None}}
     today = compose_defaults(group_overrides(choices))

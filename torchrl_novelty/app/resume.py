@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_novelty.app.checkpoint import load_checkpoint
 from torchrl_novelty.app.config import ConfigError, validate
-from torchrl_novelty.app.migrate import LEGACY_DEFAULTS
+from torchrl_novelty.app.migrate import fill_legacy_keys
 from torchrl_novelty.app.rundir import LAST_FILE
 
 __all__ = ["apply_budget", "resumed_config", "run_config"]
@@ -41,9 +41,7 @@ def resumed_config(run_dir: Path, budget: Mapping[str, Any]) -> tuple[DictConfig
         raise ConfigError(f"resume: {run_dir / LAST_FILE} is not a resumable training checkpoint")
     saved = OmegaConf.create(checkpoint["config"])
     saved.resume = None
-    for key, value in LEGACY_DEFAULTS.items():  # a key added since the checkpoint: what the code did before it
-        if OmegaConf.select(saved, key, default=KeyError) is KeyError:
-            OmegaConf.update(saved, key, value, force_add=True)
+    fill_legacy_keys(saved)  # a key added since the checkpoint: what the code did before it
     apply_budget(saved, budget)
     return saved, checkpoint
 

@@ -24,6 +24,7 @@ from torchrl_novelty.app.checkpoint import Progress
 from torchrl_novelty.app.config import ConfigError, validate
 from torchrl_novelty.app.overrides import resume_override
 from torchrl_novelty.app.resume import apply_budget
+from torchrl_novelty.app.migrate import fill_legacy_keys
 from torchrl_novelty.app.rundir import SEEDS_FILE, read_seeds, seed_dir, seed_overrides, write_seeds
 from torchrl_novelty.app.signals import StopRequest
 from torchrl_novelty.app.stops import StopReason
@@ -115,6 +116,7 @@ def train_seeds(cfg: DictConfig, run_dir: str | Path, budget: Mapping[str, Any] 
     if resume not in (None, "auto") or (resume == "auto" and (run_dir / SEEDS_FILE).is_file()):
         run_dir = Path(resume) if resume != "auto" else run_dir
         cfg, overrides = read_seeds(run_dir)
+        fill_legacy_keys(cfg)  # a list started before a key existed: its seeds not started yet run as the others did
         apply_budget(cfg, budget)
         cfg.resume = "auto"
         log.info("resuming the seeds of %s with the config they were started with", run_dir)
