@@ -1,0 +1,9 @@
+- env=mountaincar
+- stop=greedy_solved
+- budget.max_frames=60000
+- eval.every=5000
+- logger.progress=false
+- logger.backend=none
+- reward=dual
+- +experiment=update_window
+- seed=1
