@@ -13,8 +13,7 @@ the best mean so far is kept as ``best.pt``, a policy checkpoint like ``winner.p
 whose mean is above the threshold is confirmed on ``eval.confirm_episodes`` more greedy episodes
 (seeded from the run's seed plus :data:`CONFIRM_SEED_OFFSET`: other starts than the evaluations' and
 than ``evaluate``'s); the first confirmed one makes the run greedy-solved (``stop=greedy_solved`` then
-ends it). Ten episodes from one set of starts flatter a policy: on MountainCar, 2 of 4 policies above
-the threshold on them were below it on 100 fresh episodes.
+ends it): ten episodes from one set of starts flatter a policy (docs/run_dir.md gives the measurement).
 """
 
 from __future__ import annotations
