@@ -1,5 +1,6 @@
 import json
 import os
+import random
 import signal
 
 import pytest
@@ -45,6 +46,23 @@ def test_outputs_exist_and_parse(tiny_cfg, tmp_path):
     last = load_checkpoint(tmp_path / "last.pt")
     assert last["kind"] == "training" and last["progress"]["episode"] == 3
     assert [path.name for path in buffer_dirs(tmp_path)] == [last["buffer"]]  # stopped by its budget: it can continue
+
+
+def test_a_run_starts_the_same_whether_building_its_env_draws_from_random_or_not(tiny_cfg, tmp_path, monkeypatch):
+    # a process's first env build imports modules that draw from ``random`` (stable-baselines3 pulls in rich)
+    import torchrl_novelty.app.builders as builders
+
+    train(tiny_cfg("budget.max_episodes=2"), tmp_path / "plain")
+    make_env = builders.make_env
+
+    def drawing(*args, **kwargs):
+        random.random()
+        return make_env(*args, **kwargs)
+
+    monkeypatch.setattr(builders, "make_env", drawing)
+    train(tiny_cfg("budget.max_episodes=2"), tmp_path / "drawn")
+    plain, drawn = (load_checkpoint(tmp_path / name / "last.pt") for name in ("plain", "drawn"))
+    assert plain["rng"]["python"] == drawn["rng"]["python"]
 
 
 def test_training_starts_once_the_buffer_holds_a_batch(tiny_cfg, tmp_path):

@@ -335,6 +335,9 @@ def open_agent(spec: RunSpec) -> Agent | dict[str, Any]:
     torch.set_num_threads(cfg.threads)  # the run's own: a resumed run keeps the config it was started with
     _seed(cfg.seed)
     parts = build(cfg, first_episode=progress.episode)
+    # Building a process's first env imports modules that draw from ``random`` (with stable-baselines3
+    # installed, torchrl's GymEnv imports it and rich); seeded again, a run starts the same first or not.
+    random.seed(cfg.seed)
     # The batch is copied into the buffer at once, so the collector may reuse one tensordict.
     collector = Collector(parts.env, parts.policy, frames_per_batch=cfg.collector.frames_per_batch,
                           total_frames=-1, device=cfg.device, auto_register_policy_transforms=False,
