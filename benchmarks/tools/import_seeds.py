@@ -19,6 +19,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from benchmarks.common import cell_run_dir
 from torchrl_novelty.analysis.runs import RunRecord, collect_runs
 from torchrl_novelty.app.evaluate import cached_evaluation
 from torchrl_novelty.app.rundir import (CONFIG_FILE, EVAL_BEST_FILE, EVAL_FILE, EVAL_WINNING_FILE, GREEDY_EVAL_FILE,
@@ -46,7 +47,7 @@ def import_seeds(launch: Path, cell: Path, episodes: int = 100) -> list[str]:
         raise ValueError(f"{launch} and {cell} hold runs of different env, reward or timing: {sorted(kinds)}")
     lines = []
     for record in sorted(seeds, key=lambda record: record.seed):
-        target = cell / f"seed{record.seed}"
+        target = cell_run_dir(cell, record.seed)
         if not record.finished:
             lines.append(f"seed {record.seed}: not finished ({record.summary['stop_reason'] if record.summary else 'running'})")
         elif record.seed in held or target.exists():

@@ -41,7 +41,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from benchmarks.common import RESULTS, ROOT
+from benchmarks.common import RESULTS, ROOT, RUNS, cell_run_dir
 from torchrl_novelty.app.checkpoint import CheckpointError, load_checkpoint
 from torchrl_novelty.app.rundir import buffer_dirs, continuation_problem
 from torchrl_novelty.app.overrides import hydra_override
@@ -51,7 +51,6 @@ from torchrl_novelty.analysis.report import write_report
 from torchrl_novelty.analysis.runs import default_choices
 from torchrl_novelty.app.signals import StopRequest
 
-RUNS = RESULTS / "runs"
 TABLES = RESULTS / "paper_tables.md"
 FIGURES = RESULTS / "figures"
 
@@ -158,7 +157,7 @@ def _run(processes: RunProcesses, env: str, reward: str, timing: str, novelty: s
          tag: str | None, rerun_capped: bool = False) -> str:
     parts = [env, reward, timing, None if novelty == default_choices()["novelty"] else novelty, tag]
     cell = "-".join(part for part in parts if part)
-    run_dir = RUNS / cell / f"seed{seed}"
+    run_dir = cell_run_dir(RUNS / cell, seed)
     budget = [item for item in extra if item.startswith("budget.")]
     status, problem = _status(run_dir, budget)
     if status == "done":
