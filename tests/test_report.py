@@ -149,6 +149,14 @@ def test_greedy_solved_stands_beside_success_with_its_interval_and_frames(tmp_pa
     assert "| 15 [10, 22.5] | 1500 [975, 2250] | 4000 [3500, 4500] |" in row
 
 
+def test_greedy_solved_runs_that_were_not_confirmed_are_counted_and_named(tmp_path):
+    summary = {**run_summary(True, 40, 4000, -100.0, stop="greedy_solved"), "greedy_solved": True,
+               "greedy_solved_frames": 4000}
+    write_run(tmp_path, "a", {"seed": 0}, summary)
+    write_run(tmp_path, "b", {"seed": 1, "eval": {"confirm_episodes": None}}, summary)  # or made before it existed
+    assert "| 2/2 = 100% [34, 100] (1 unconfirmed) |" in _row(write_report([tmp_path], None))
+
+
 def test_runs_without_evaluation_during_training_show_no_greedy_solved_share(tmp_path):
     write_run(tmp_path, "a", {"seed": 0}, run_summary(True, 100, 10_000, -100.0))
     assert "| 1/1 = 100% [21, 100] | 98% (matched) | – |" in _row(write_report([tmp_path], None))

@@ -27,7 +27,7 @@ from omegaconf import OmegaConf
 
 from torchrl_novelty.analysis.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
 
-__all__ = ["PAPER", "budget_text", "main", "wilson_interval", "write_report"]
+__all__ = ["PAPER", "budget_text", "main", "median_iqr", "rate_text", "wilson_interval", "write_report"]
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
@@ -58,9 +58,14 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def _median_iqr(values: list[float], exact: bool = False) -> str:
+def median_iqr(values: list[float], exact: bool = False) -> str:
     """``median [q1, q3]``, to the unit; ``exact`` for small counts (quartiles of integers are multiples of
-    0.25; rounded, 23, 24, 25 episodes would read 24 [24, 24])."""
+    0.25; rounded, 23, 24, 25 episodes would read 24 [24, 24]); ``–`` without values.
+
+    Example:
+        >>> median_iqr([23, 24, 25], exact=True), median_iqr([12181.0]), median_iqr([])
+        ('24 [23.5, 24.5]', '12181', '–')
+    """
     if not values:
         return "–"
 
@@ -104,8 +109,13 @@ def _first_win(summary: dict, key: str) -> int:
     return summary[key] if first is None else first
 
 
-def _rate(successes: int, n: int) -> str:
-    """``k/n = p% [low, high]``, the 95% Wilson interval; ``–`` without runs."""
+def rate_text(successes: int, n: int) -> str:
+    """``k/n = p% [low, high]``, the 95% Wilson interval; ``–`` without runs.
+
+    Example:
+        >>> rate_text(18, 20), rate_text(0, 0)
+        ('18/20 = 90% [70, 97]', '–')
+    """
     if not n:
         return "–"
     low, high = wilson_interval(successes, n)
@@ -125,10 +135,12 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     finished = [r for r in runs if r.finished]
     solved = [r for r in finished if r.summary["solved"]]
     low, high = wilson_interval(len(solved), len(finished))
-    rate = _rate(len(solved), len(finished))
+    rate = rate_text(len(solved), len(finished))
     # runs that evaluated greedily during training (eval.every); the others have no greedy_solved to count
     evaluated = [r for r in finished if r.summary.get("greedy_solved") is not None]
     greedy_solved = [r for r in evaluated if r.summary["greedy_solved"]]
+    # runs from before eval.confirm_episodes existed (their config lacks it) or with it off
+    unconfirmed = sum(OmegaConf.select(r.config, "eval.confirm_episodes", default=None) is None for r in greedy_solved)
     greedy = _evaluations([cached_evaluation(r.path, episodes) for r in solved])
     best = _evaluations([cached_evaluation(r.path, episodes, policy="best") for r in evaluated])
     # the paper measured the autoencoder with the intrinsic reward only
@@ -143,12 +155,12 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", budget_text(runs), rate, paper_rate,
-        _rate(len(greedy_solved), len(evaluated)),
+        rate_text(len(greedy_solved), len(evaluated)) + (f" ({unconfirmed} unconfirmed)" if unconfirmed else ""),
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
-        _median_iqr([_first_win(r.summary, "episodes") for r in solved], exact=True),
-        _median_iqr([_first_win(r.summary, "frames") for r in solved]),
-        _median_iqr([r.summary["greedy_solved_frames"] for r in greedy_solved]),
-        _median_iqr([r.summary["wall_time"] for r in finished]),
+        median_iqr([_first_win(r.summary, "episodes") for r in solved], exact=True),
+        median_iqr([_first_win(r.summary, "frames") for r in solved]),
+        median_iqr([r.summary["greedy_solved_frames"] for r in greedy_solved]),
+        median_iqr([r.summary["wall_time"] for r in finished]),
         greedy, best + " |",
     ])
 
@@ -180,7 +192,7 @@ def _speed_by_machine(records: list[RunRecord]) -> list[str]:
              "pooled: median [IQR]; runs written before `summary.json` named its machine show as not recorded):", "",
              "| machine | env | runs | frames/s |", "|---|---|---|---|"]
     for (machine, env), values in sorted(speeds.items()):
-        lines.append(f"| {machine} | {env} | {len(values)} | {_median_iqr(values)} |")
+        lines.append(f"| {machine} | {env} | {len(values)} | {median_iqr(values)} |")
     return lines
 
 
@@ -239,8 +251,10 @@ def write_report(roots: list[Path], out: Path | None, evaluate_episodes: int = 0
         "(below our interval), matched (inside it) or short (above it); not compared where the runs",
         "stopped at another threshold than the paper's. Greedy solved: of the runs that evaluated the greedy",
         "policy during training (`eval.every`; – for runs without), those with an evaluation whose mean was",
-        "above the threshold (95% Wilson interval), and the frames to that evaluation (median [IQR]); greedy eval",
-        "of best.pt: the best of those evaluations' policies played greedily on episodes its selection never saw.",
+        "above the threshold and confirmed on `eval.confirm_episodes` more episodes (95% Wilson interval; runs",
+        "made before the confirmation, or with it off, are counted and named unconfirmed), and the frames to",
+        "that evaluation (median [IQR]); greedy eval of best.pt: the best of those evaluations' policies played",
+        "greedily on episodes its selection never saw.",
         "",
         f"Regenerate: `python -m torchrl_novelty.analysis.report {' '.join(_shown(r) for r in roots)}"
         f"{f' --evaluate {evaluate_episodes}' if evaluate_episodes else ''}"
