@@ -54,7 +54,8 @@ def test_each_env_has_its_section_the_zoos_figure_and_the_seeds(tmp_path):
     _run(tmp_path, "a/seed4", 4, None)
     text = greedy_study.study([tmp_path])
     assert "## MountainCar-v0 (threshold -110)" in text
-    assert "rl-baselines3-zoo's tuned DQN (published, not rerun): -100.8 at 120k steps." in text
+    assert "rl-baselines3-zoo's tuned DQN (published, not rerun; one trained agent, played deterministically): " \
+        "-100.8 at 120k steps." in text
     assert "- intrinsic update: 3: 15k, 4: –" in text
 
 

@@ -36,7 +36,8 @@ TARGET_FRAMES = {"MountainCar-v0": 60_000, "CartPole-v1": 50_000, "Acrobot-v1": 
 #: The share of runs that must reach it.
 TARGET_SHARE = 0.9
 #: rl-baselines3-zoo's tuned DQN, from its published benchmark table: mean return, steps trained (its
-#: LunarLander is v2, whose dynamics v3 keeps).
+#: LunarLander is v2, whose dynamics v3 keeps). One trained agent per env, played deterministically: the
+#: zoo itself says the table is not a quantitative benchmark.
 ZOO_DQN = {"CartPole-v1": (500.0, 50_000), "Acrobot-v1": (-76.6, 100_000), "MountainCar-v0": (-100.8, 120_000),
            "LunarLander-v3": (154.0, 100_000)}
 
@@ -124,7 +125,8 @@ def study(dirs: list[Path], episodes: int = 0) -> str:
         lines += [study_row(key, groups[key], threshold, episodes) for key in keys]
         if env in ZOO_DQN:
             score, steps = ZOO_DQN[env]
-            lines += ["", f"rl-baselines3-zoo's tuned DQN (published, not rerun): {score:g} at {steps // 1000}k steps."]
+            lines += ["", f"rl-baselines3-zoo's tuned DQN (published, not rerun; one trained agent, played "
+                      f"deterministically): {score:g} at {steps // 1000}k steps."]
         lines += ["", "Frames to greedy solved, seed by seed:", ""]
         lines += [f"- {' '.join(filter(None, key[1:]))}: {per_seed(groups[key])}" for key in keys]
         lines.append("")
