@@ -11,7 +11,7 @@ def _run(root, name, seed, greedy_frames, config=None, best_mean=None, env="Moun
     summary = {**run_summary(True, 50, greedy_frames or 60_000, -100.0,
                              stop="greedy_solved" if greedy_frames else "max_frames"),
                "first_win_frames": 10_000, "greedy_solved": greedy_frames is not None,
-               "greedy_solved_frames": greedy_frames}
+               "greedy_solved_frames": greedy_frames, "greedy_solved_confirmed_mean": -100.0 - seed if greedy_frames else None}
     path = write_run(root, name, {"seed": seed, "env": {"id": env}, **(config or {})}, summary, [f"seed={seed}"])
     if best_mean is not None:
         (path / "eval_best.json").write_text(json.dumps({"mean": best_mean, "above_threshold": best_mean > -110}))
@@ -27,7 +27,7 @@ def test_a_run_greedy_solved_past_the_target_frames_does_not_count(tmp_path):
         _run(tmp_path, f"seed{seed}", seed, 20_000, best_mean=-105.0)
     _run(tmp_path, "seed9", 9, 70_000, best_mean=-120.0)  # solved, but after MountainCar's 60k
     row = _row(greedy_study.study([tmp_path]))
-    assert "| 10 | 9/10 = 90% [60, 98] | 20000 [20000, 20000] | yes |" in row
+    assert "| 10 | 9/10 = 90% [60, 98] | 20000 [20000, 20000] | yes | -104.0 (-108.0) |" in row
     assert "| -106.5 (mean of 10); 9 above |" in row
     assert "| 10/10 = 100% [72, 100] | 10000 [10000, 10000] |" in row  # the first win of every run
 
@@ -45,7 +45,7 @@ def test_short_of_the_target_is_no_or_not_yet_known_by_its_interval(tmp_path):
 def test_runs_made_without_the_confirmation_are_named(tmp_path):
     _run(tmp_path, "seed0", 0, 20_000, {"eval": {"confirm_episodes": None}})
     _run(tmp_path, "seed1", 1, 20_000)
-    assert "| 2/2 = 100% [34, 100] (1 unconfirmed) | 20000 [20000, 20000] | yes, unconfirmed |" in \
+    assert "| 2/2 = 100% [34, 100] (1 unconfirmed) | 20000 [20000, 20000] | yes, unconfirmed | -101.0 (-101.0) |" in \
         _row(greedy_study.study([tmp_path]))
 
 

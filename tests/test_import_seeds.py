@@ -1,5 +1,7 @@
 """benchmarks/tools/import_seeds.py: a launch's finished seeds join a committed cell, compact."""
 
+import pytest
+
 from benchmarks.tools import import_seeds
 from conftest import run_summary, write_run
 
@@ -42,3 +44,15 @@ def test_a_launch_of_another_env_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "Acrobot-v1" in err and "MountainCar-v0" in err and err.count("\n") == 1
     assert not (tmp_path / "cell" / "seed1").exists()
+
+
+def test_with_no_replays_the_seeds_are_copied_with_the_caches_they_hold(tmp_path, capsys):
+    path = _seed(tmp_path, "launch/seed_1", 1, run_summary(True, 10, 2000, -90.0))
+    (path / "eval_best.json").write_text("{}")
+    assert import_seeds.main([str(tmp_path / "launch"), str(tmp_path / "cell"), "--episodes", "0"]) == 0
+    assert sorted(p.name for p in (tmp_path / "cell" / "seed1").iterdir()) == [
+        "config.yaml", "eval_best.json", "metrics.csv", "overrides.yaml", "summary.json"]
+    assert capsys.readouterr().out.startswith("seed 1: solved at 2000 frames")
+    with pytest.raises(SystemExit, match="2"):
+        import_seeds.main([str(tmp_path / "launch"), str(tmp_path / "cell"), "--episodes", "-1"])
+    assert "--episodes must be >= 0; got -1" in capsys.readouterr().err

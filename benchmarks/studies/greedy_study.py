@@ -6,7 +6,8 @@ are grouped as the report groups them (env, reward mode, timing, the overrides t
 and each group is a row: its runs and budget; the runs greedy-solved within the env's target frames
 (:data:`TARGET_FRAMES`, a 95% Wilson interval), the frames to it, and whether the target (at least
 :data:`TARGET_SHARE` of the runs) is met; each run's ``best.pt`` played greedily on 100 episodes its
-selection never saw; the paper's first win. Greedy-solved means an evaluation's mean above the threshold,
+selection never saw; the paper's first win. Each greedy-solved run's confirmation (the 100 episodes that
+made it count) is shown by its mean over the runs and the lowest. Greedy-solved means an evaluation's mean above the threshold,
 confirmed on ``eval.confirm_episodes`` more episodes; runs made before the confirmation existed (or with
 it off) are counted and named unconfirmed. Under each env, the tuned DQN of rl-baselines3-zoo from its
 published benchmark table (:data:`ZOO_DQN`), not rerun here.
@@ -42,7 +43,8 @@ ZOO_DQN = {"CartPole-v1": (500.0, 50_000), "Acrobot-v1": (-76.6, 100_000), "Moun
            "LunarLander-v3": (154.0, 100_000)}
 
 HEADER = ("| env | reward | timing | other overrides | budget | runs | greedy solved within the target | "
-          "frames to greedy solved | target met | best.pt on fresh episodes | first win | frames to first win |")
+          "frames to greedy solved | target met | its confirmation: mean (lowest) | best.pt on fresh episodes | "
+          "first win | frames to first win |")
 
 
 def _unconfirmed(record: RunRecord) -> bool:
@@ -80,13 +82,16 @@ def study_row(key: GroupKey, runs: list[RunRecord], threshold: float, episodes: 
         met = "not yet known"  # short so far, but the interval still reaches the target
     if unconfirmed and met == "yes":
         met = "yes, unconfirmed"
+    confirmed = [record.summary["greedy_solved_confirmed_mean"] for record in within
+                 if record.summary.get("greedy_solved_confirmed_mean") is not None and not _unconfirmed(record)]
+    confirmation = f"{sum(confirmed) / len(confirmed):.1f} ({min(confirmed):.1f})" if confirmed else "–"
     means = fresh_means(finished, episodes)
     best = (f"{sum(means) / len(means):.1f} (mean of {len(means)}); {sum(m > threshold for m in means)} above"
             if means else "–")
     wins = [record for record in finished if record.summary["solved"]]
     first_wins = [record.summary.get("first_win_frames") or record.summary["frames"] for record in wins]
     return " | ".join([f"| {env}", *key[1:3], key[3] or "–", budget_text(runs), str(len(finished)), rate,
-                       median_iqr([record.summary["greedy_solved_frames"] for record in within]), met, best,
+                       median_iqr([record.summary["greedy_solved_frames"] for record in within]), met, confirmation, best,
                        rate_text(len(wins), len(finished)), median_iqr(first_wins) + " |"])
 
 

@@ -4,7 +4,8 @@ Each finished ``seed_<s>/`` of the launch dir first has its ``winner.pt`` replay
 winning temperature) and its ``best.pt`` replayed greedily on fresh episodes, ``--episodes`` each: the
 caches ``eval.json``, ``eval_winning.json`` and ``eval_best.json`` the report reads in a clone without
 checkpoints. Then its files that git keeps (:data:`KEPT`) are copied to ``<cell dir>/seed<s>/``, the
-layout of ``benchmarks.tools.reproduce``. Seeds still running or interrupted are left where they are,
+layout of ``benchmarks.tools.reproduce`` (``--episodes 0``: no replays, the caches as the run dirs hold
+them; a ``stop=greedy_solved`` run's summary has its own 100-episode confirmation). Seeds still running or interrupted are left where they are,
 as is a seed the cell already holds; both are named. A launch of another env, reward mode or timing
 than the cell's runs is refused.
 
@@ -70,10 +71,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("launch", type=Path, help="the launch dir holding seed_<s>/ run dirs")
     parser.add_argument("cell", type=Path, help="the cell dir the seeds go to as seed<s>/")
-    parser.add_argument("--episodes", type=int, default=100, help="episodes of each replay")
+    parser.add_argument("--episodes", type=int, default=100,
+                        help="episodes of each replay (0: none; the caches the run dirs hold are copied as they are)")
     args = parser.parse_args(argv)
     if not args.launch.is_dir():
         parser.error(f"{args.launch} is not a directory")
+    if args.episodes < 0:
+        parser.error(f"--episodes must be >= 0; got {args.episodes}")
     try:
         lines = import_seeds(args.launch, args.cell, args.episodes)
     except ValueError as err:
