@@ -1,0 +1,8 @@
+- env=acrobot
+- reward=intrinsic
+- stop=greedy_solved
+- budget.max_frames=100000
+- eval.every=5000
+- logger.progress=false
+- logger.backend=none
+- seed=2
