@@ -279,6 +279,17 @@ def test_l2_loss_experiment_uses_the_squared_td_error_alone_or_with_a_window():
     assert both.agent.loss_function == "l2" and both.novelty.stats_window == 25600 and both.timing.name == "update"
 
 
+def test_solve_experiment_is_the_greedy_studys_launch():
+    from omegaconf import OmegaConf
+
+    study = ("env=cartpole", "+experiment=update_window", "agent.huber_delta=10", "stop=greedy_solved",
+             "eval.every=5000", "budget.max_frames=50000")
+    named = ("env=cartpole", "+experiment=[solve,update_window]", "agent.huber_delta=10", "budget.max_frames=50000")
+    assert OmegaConf.to_container(make_config(*named)) == OmegaConf.to_container(make_config(*study))
+    cfg = make_config("env=acrobot", "+experiment=solve")
+    assert cfg.stop == "greedy_solved" and cfg.eval.every == 5000 and cfg.eval.confirm_episodes == 100
+
+
 _LOSS_KWARGS = {"agent.gamma": "gamma", "reward.gamma_intrinsic": "gamma_intrinsic", "reward.beta": "beta",
                 "reward.intrinsic_episodic": "intrinsic_episodic"}
 _CHANGED = {"gamma": 0.5, "gamma_intrinsic": 0.5, "beta": 3.0, "intrinsic_episodic": False}
