@@ -1,0 +1,8 @@
+- env=acrobot
+- reward=extrinsic
+- budget.max_frames=100000
+- stop=greedy_solved
+- eval.every=5000
+- logger.progress=false
+- logger.backend=none
+- seed=6
