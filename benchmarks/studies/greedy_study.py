@@ -23,10 +23,8 @@ import shlex
 import sys
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
 from benchmarks.common import RESULTS
-from torchrl_novelty.analysis.report import budget_text, median_iqr, rate_text, wilson_interval
+from torchrl_novelty.analysis.report import budget_text, median_iqr, rate_text, unconfirmed, wilson_interval
 from torchrl_novelty.analysis.runs import GroupKey, RunRecord, collect_runs, group_runs
 
 OUT = RESULTS / "greedy_study.md"
@@ -45,10 +43,6 @@ ZOO_DQN = {"CartPole-v1": (500.0, 50_000), "Acrobot-v1": (-76.6, 100_000), "Moun
 HEADER = ("| env | reward | timing | other overrides | budget | runs | greedy solved within the target | "
           "frames to greedy solved | target met | its confirmation: mean (lowest) | best.pt on fresh episodes | "
           "first win | frames to first win |")
-
-
-def _unconfirmed(record: RunRecord) -> bool:
-    return OmegaConf.select(record.config, "eval.confirm_episodes", default=None) is None
 
 
 def fresh_means(runs: list[RunRecord], episodes: int) -> list[float]:
@@ -74,16 +68,16 @@ def study_row(key: GroupKey, runs: list[RunRecord], threshold: float, episodes: 
     finished = [record for record in runs if record.finished]
     greedy = [record for record in finished if record.summary.get("greedy_solved")]
     within = [record for record in greedy if target is None or record.summary["greedy_solved_frames"] <= target]
-    unconfirmed = sum(map(_unconfirmed, within))
-    rate = rate_text(len(within), len(finished)) + (f" ({unconfirmed} unconfirmed)" if unconfirmed else "")
+    not_confirmed = sum(map(unconfirmed, within))
+    rate = rate_text(len(within), len(finished)) + (f" ({not_confirmed} unconfirmed)" if not_confirmed else "")
     met = "–" if target is None or not finished else \
         ("yes" if len(within) >= TARGET_SHARE * len(finished) else "no")
     if met == "no" and wilson_interval(len(within), len(finished))[1] >= TARGET_SHARE:
         met = "not yet known"  # short so far, but the interval still reaches the target
-    if unconfirmed and met == "yes":
+    if not_confirmed and met == "yes":
         met = "yes, unconfirmed"
     confirmed = [record.summary["greedy_solved_confirmed_mean"] for record in within
-                 if record.summary.get("greedy_solved_confirmed_mean") is not None and not _unconfirmed(record)]
+                 if record.summary.get("greedy_solved_confirmed_mean") is not None and not unconfirmed(record)]
     confirmation = f"{sum(confirmed) / len(confirmed):.1f} ({min(confirmed):.1f})" if confirmed else "–"
     means = fresh_means(finished, episodes)
     best = (f"{sum(means) / len(means):.1f} (mean of {len(means)}); {sum(m > threshold for m in means)} above"

@@ -27,7 +27,7 @@ from omegaconf import OmegaConf
 
 from torchrl_novelty.analysis.runs import GroupKey, RunRecord, collect_runs, group_name, group_runs
 
-__all__ = ["PAPER", "budget_text", "main", "median_iqr", "rate_text", "wilson_interval", "write_report"]
+__all__ = ["PAPER", "budget_text", "main", "median_iqr", "rate_text", "unconfirmed", "wilson_interval", "write_report"]
 
 #: The paper's results: env id -> (threshold, Table 3 score, Table 4 success stored, success update).
 PAPER = {
@@ -122,6 +122,12 @@ def rate_text(successes: int, n: int) -> str:
     return f"{successes}/{n} = {100 * successes / n:.0f}% [{100 * low:.0f}, {100 * high:.0f}]"
 
 
+def unconfirmed(record: RunRecord) -> bool:
+    """Whether the run's greedy evaluations counted without a confirmation: it was made before
+    ``eval.confirm_episodes`` existed (its config lacks it) or with it off."""
+    return OmegaConf.select(record.config, "eval.confirm_episodes", default=None) is None
+
+
 def _versus(paper_rate: int, low: float, high: float) -> str:
     """How the paper's success rate sits against our 95% interval: we beat it, match it or fall short."""
     if paper_rate < 100 * low:
@@ -139,8 +145,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     # runs that evaluated greedily during training (eval.every); the others have no greedy_solved to count
     evaluated = [r for r in finished if r.summary.get("greedy_solved") is not None]
     greedy_solved = [r for r in evaluated if r.summary["greedy_solved"]]
-    # runs from before eval.confirm_episodes existed (their config lacks it) or with it off
-    unconfirmed = sum(OmegaConf.select(r.config, "eval.confirm_episodes", default=None) is None for r in greedy_solved)
+    not_confirmed = sum(map(unconfirmed, greedy_solved))
     greedy = _evaluations([cached_evaluation(r.path, episodes) for r in solved])
     best = _evaluations([cached_evaluation(r.path, episodes, policy="best") for r in evaluated])
     # the paper measured the autoencoder with the intrinsic reward only
@@ -155,7 +160,7 @@ def _group_row(env: str, reward: str, timing: str, extra: str, runs: list[RunRec
     paper_score = "–" if paper is None else paper[1]
     return " | ".join([
         f"| {env}", reward, timing, extra or "–", budget_text(runs), rate, paper_rate,
-        rate_text(len(greedy_solved), len(evaluated)) + (f" ({unconfirmed} unconfirmed)" if unconfirmed else ""),
+        rate_text(len(greedy_solved), len(evaluated)) + (f" ({not_confirmed} unconfirmed)" if not_confirmed else ""),
         _mean_std([r.summary["winning_score"] for r in solved]), paper_score,
         median_iqr([_first_win(r.summary, "episodes") for r in solved], exact=True),
         median_iqr([_first_win(r.summary, "frames") for r in solved]),
