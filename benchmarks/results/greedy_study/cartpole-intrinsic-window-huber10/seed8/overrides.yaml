@@ -1,0 +1,10 @@
+- env=cartpole
+- reward=intrinsic
+- +experiment=update_window
+- agent.huber_delta=10
+- budget.max_frames=50000
+- stop=greedy_solved
+- eval.every=5000
+- logger.progress=false
+- logger.backend=none
+- seed=8
