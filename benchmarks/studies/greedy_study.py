@@ -45,22 +45,21 @@ HEADER = ("| env | reward | timing | other overrides | budget | runs | greedy so
           "first win | frames to first win |")
 
 
-def fresh_means(runs: list[RunRecord], episodes: int) -> list[float]:
-    """The greedy means of the runs' ``best.pt`` on fresh episodes (cached beside it; ``episodes=0`` reads the
-    cache only), for the runs that have one."""
+def fresh_evaluations(runs: list[RunRecord], episodes: int) -> list[dict]:
+    """The greedy evaluations of the runs' ``best.pt`` on fresh episodes (cached beside it; ``episodes=0`` reads
+    the cache only), for the runs that have one; each says whether it is above its run's threshold."""
     from torchrl_novelty.app.evaluate import cached_evaluation  # torch only when there are runs
 
     results = [cached_evaluation(record.path, episodes, policy="best") for record in runs]
-    return [result["mean"] for result in results if result is not None]
+    return [result for result in results if result is not None]
 
 
-def study_row(key: GroupKey, runs: list[RunRecord], threshold: float, episodes: int = 0) -> str:
+def study_row(key: GroupKey, runs: list[RunRecord], episodes: int = 0) -> str:
     """One group's row of the study table (see the module's doc).
 
     Args:
         key: the group (env, reward mode, timing, other overrides).
         runs: its runs; only the finished ones count.
-        threshold: the env's success threshold, for ``best.pt``'s evaluations.
         episodes: greedy episodes per ``best.pt`` when its cache has fewer (0: the cache only).
     """
     env = key[0]
@@ -79,9 +78,9 @@ def study_row(key: GroupKey, runs: list[RunRecord], threshold: float, episodes: 
     confirmed = [record.summary["greedy_solved_confirmed_mean"] for record in within
                  if record.summary.get("greedy_solved_confirmed_mean") is not None and not unconfirmed(record)]
     confirmation = f"{sum(confirmed) / len(confirmed):.1f} ({min(confirmed):.1f})" if confirmed else "–"
-    means = fresh_means(finished, episodes)
-    best = (f"{sum(means) / len(means):.1f} (mean of {len(means)}); {sum(m > threshold for m in means)} above"
-            if means else "–")
+    fresh = fresh_evaluations(finished, episodes)
+    best = (f"{sum(e['mean'] for e in fresh) / len(fresh):.1f} (mean of {len(fresh)}); "
+            f"{sum(e['above_threshold'] for e in fresh)} above" if fresh else "–")
     wins = [record for record in finished if record.summary["solved"]]
     first_wins = [record.summary.get("first_win_frames") or record.summary["frames"] for record in wins]
     return " | ".join([f"| {env}", *key[1:3], key[3] or "–", budget_text(runs), str(len(finished)), rate,
@@ -121,7 +120,7 @@ def study(dirs: list[Path], episodes: int = 0) -> str:
         threshold = env_threshold(env, None)
         lines += [f"## {env} (threshold {threshold:g})", "", HEADER, "|---" * HEADER.count(" | ") + "|---|"]
         keys = sorted(key for key in groups if key[0] == env)
-        lines += [study_row(key, groups[key], threshold, episodes) for key in keys]
+        lines += [study_row(key, groups[key], episodes) for key in keys]
         if env in ZOO_DQN:
             score, steps = ZOO_DQN[env]
             lines += ["", f"rl-baselines3-zoo's tuned DQN (published, not rerun; one trained agent, played "
